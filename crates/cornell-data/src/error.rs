@@ -1,0 +1,168 @@
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// What is wrong with one line of a rectangle file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RectLineProblem {
+    /// The line does not hold exactly two numbers `x y`.
+    TokenCount {
+        /// How many whitespace-separated tokens were found.
+        found: usize,
+    },
+    /// A token is not a decimal number.
+    NotANumber {
+        /// The token as written.
+        token: String,
+    },
+    /// A token is infinite (NaN is handled by dropping the rectangle, not here).
+    Infinite {
+        /// The token as written.
+        token: String,
+    },
+    /// The file ends in the middle of a rectangle: the number of point lines is not a
+    /// multiple of 4. The line is the first line of the incomplete rectangle.
+    IncompleteRectangle {
+        /// How many point lines the file has in total.
+        point_lines: usize,
+    },
+    /// The four points have no opening direction (p0→p1 and p3→p2 average to zero length).
+    Degenerate,
+}
+
+impl fmt::Display for RectLineProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RectLineProblem::TokenCount { found } => {
+                write!(f, "expected two numbers `x y`, found {found} token(s)")
+            }
+            RectLineProblem::NotANumber { token } => write!(f, "`{token}` is not a number"),
+            RectLineProblem::Infinite { token } => write!(f, "`{token}` is infinite"),
+            RectLineProblem::IncompleteRectangle { point_lines } => write!(
+                f,
+                "incomplete rectangle: the file has {point_lines} point lines, not a multiple of 4 \
+                 (each rectangle is 4 lines `x y`)"
+            ),
+            RectLineProblem::Degenerate => {
+                write!(
+                    f,
+                    "the rectangle starting here has a zero-length opening edge p0→p1"
+                )
+            }
+        }
+    }
+}
+
+/// Every way reading a dataset can fail. Each variant names the file (and the line where
+/// there is one), so a message alone tells the user what to fix.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    /// A file or directory could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A malformed line in a `cpos`/`cneg` rectangle file.
+    #[error("{}:{line}: {problem}", path.display())]
+    RectFile {
+        /// The rectangle file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        problem: RectLineProblem,
+    },
+    /// A rectangle file with no rectangle lines at all.
+    #[error("{}: empty rectangle file (expected 4 lines `x y` per rectangle)", path.display())]
+    EmptyRectFile {
+        /// The rectangle file.
+        path: PathBuf,
+    },
+    /// A rectangle file exists but the image it labels does not.
+    #[error("{}: missing image for labels {}", expected.display(), labels.display())]
+    MissingImage {
+        /// The label file that was found.
+        labels: PathBuf,
+        /// Where the image was expected.
+        expected: PathBuf,
+    },
+    /// An image exists but one of its rectangle files does not.
+    #[error("{}: missing rectangle file for image {}", expected.display(), image.display())]
+    MissingLabels {
+        /// The image that was found.
+        image: PathBuf,
+        /// Where the label file was expected.
+        expected: PathBuf,
+    },
+    /// An image file could not be decoded.
+    #[error("{}: cannot decode image: {message}", path.display())]
+    ImageDecode {
+        /// The image.
+        path: PathBuf,
+        /// The decoder's message.
+        message: String,
+    },
+    /// An image is smaller than the centre crop the pipeline takes from it.
+    #[error("{}: image is {width}x{height}, smaller than the {min}x{min} centre crop", path.display())]
+    ImageTooSmall {
+        /// The image.
+        path: PathBuf,
+        /// Its width.
+        width: u32,
+        /// Its height.
+        height: u32,
+        /// The crop size it must hold.
+        min: u32,
+    },
+    /// The dataset directory does not look like a Cornell dataset.
+    #[error("{}: {message}", dir.display())]
+    Layout {
+        /// The directory given.
+        dir: PathBuf,
+        /// What was expected and what was found.
+        message: String,
+    },
+    /// A malformed line in `z.txt`.
+    #[error("{}:{line}: {message}", path.display())]
+    ZFile {
+        /// The z.txt file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A fold number or split setting outside what is defined.
+    #[error("{0}")]
+    Split(String),
+    /// A depth image that is not a single-channel float32 TIFF.
+    #[error("{}: {message}", path.display())]
+    Depth {
+        /// The TIFF file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// An image id that is not in the dataset.
+    #[error("no image `{id}` in dataset {}", dir.display())]
+    UnknownImage {
+        /// The id asked for.
+        id: String,
+        /// The dataset directory.
+        dir: PathBuf,
+    },
+}
+
+impl DataError {
+    pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> DataError + '_ {
+        move |source| DataError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+/// Result with [`DataError`].
+pub type Result<T, E = DataError> = std::result::Result<T, E>;

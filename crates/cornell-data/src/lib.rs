@@ -1,0 +1,58 @@
+//! The Cornell Grasp Dataset for r2grasp.
+//!
+//! - [`CornellDataset::open`] reads the release layout or a flat folder, parses the
+//!   `cpos`/`cneg` rectangle files (dropping and counting NaN rectangles) and `z.txt`, and
+//!   rejects malformed input with errors that name the file and line ([`DataError`]).
+//! - [`split`] builds the seeded five-fold image-wise and object-wise cross validation.
+//! - [`augment`] is the paper's augmentation (centre crop 320, pad 50, shift ±50, rotate,
+//!   resize 512) and the test-time centre crop.
+//! - [`synth`] writes a synthetic dataset in the exact Cornell format.
+//! - [`draw`] draws grasp rectangles for a person to look at.
+//!
+//! Geometry (rectangles, angles, IoU) comes from [`grasp_geom`]; see its docs for the one
+//! angle convention.
+
+pub mod augment;
+mod dataset;
+pub mod draw;
+mod error;
+mod id;
+pub mod rect_file;
+pub mod rng;
+pub mod split;
+pub mod synth;
+pub mod z_file;
+
+pub use dataset::{
+    CornellDataset, DEFAULT_MIN_IMAGE_SIZE, DatasetStats, DepthImage, GraspSample, Layout,
+    OpenOptions, SampleFiles, image_dimensions, load_depth, load_rgb,
+};
+pub use error::{DataError, RectLineProblem, Result};
+pub use id::ImageId;
+
+/// The real Cornell sample for tests: `$CORNELL_SAMPLE` (relative paths are taken from the
+/// workspace root), or `None` with a printed reason when it is unset, so the caller can skip.
+///
+/// # Panics
+/// When the variable is set but is not a directory: a CI that asked for real data must not
+/// silently skip it.
+pub fn cornell_sample_from_env() -> Option<std::path::PathBuf> {
+    let Some(value) = std::env::var_os("CORNELL_SAMPLE") else {
+        eprintln!("skipping: CORNELL_SAMPLE is not set (CI sets it to ../shared/cornell-sample)");
+        return None;
+    };
+    let path = std::path::PathBuf::from(value);
+    let path = if path.is_relative() {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(path)
+    } else {
+        path
+    };
+    assert!(
+        path.is_dir(),
+        "CORNELL_SAMPLE={} is not a directory",
+        path.display()
+    );
+    Some(path)
+}

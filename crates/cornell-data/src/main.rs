@@ -1,0 +1,297 @@
+//! `cornell-data`: inspect a Cornell dataset, generate a synthetic one, draw labels.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
+use cornell_data::draw::{NEGATIVE, POSITIVE, draw_grasp, grid};
+use cornell_data::split::{Folds, SplitConfig, SplitKind};
+use cornell_data::synth::{SynthConfig, write_dataset};
+use cornell_data::z_file::read_z_file;
+use cornell_data::{CornellDataset, ImageId, Layout, OpenOptions};
+
+/// The embedded default dataset, relative to the workspace root.
+const EMBEDDED: &str = "data/cornell-synth";
+
+#[derive(Parser)]
+#[command(
+    name = "cornell-data",
+    version,
+    about = "Cornell Grasp Dataset tools for r2grasp"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Count images, rectangles, dropped NaN rectangles and objects, and show the folds.
+    Inspect {
+        /// Dataset folder (release layout 01..10 or flat). Default: the embedded data/cornell-synth.
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// Split to show the fold sizes of.
+        #[arg(long, default_value = "image", value_parser = ["image", "object"])]
+        split: String,
+        /// z.txt (image → object). Default: DATASET/z.txt when it exists.
+        #[arg(long)]
+        z: Option<PathBuf>,
+        /// Shuffle seed of the split.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Number of folds.
+        #[arg(long, default_value_t = 5)]
+        folds: usize,
+        /// Also decode every image fully (catches truncated PNGs).
+        #[arg(long)]
+        verify: bool,
+    },
+    /// Write a synthetic dataset in the exact Cornell format.
+    Synth {
+        /// Output folder (created; must be empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of images.
+        #[arg(long, default_value_t = 40)]
+        images: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Consecutive images per object.
+        #[arg(long, default_value_t = 4)]
+        poses_per_object: usize,
+    },
+    /// Draw an image's ground-truth rectangles (opening edges red, jaws green; negatives
+    /// orange/grey), or K augmented copies of it in a grid.
+    Show {
+        /// Dataset folder. Default: the embedded data/cornell-synth.
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// Image id, e.g. pcd0100.
+        #[arg(long)]
+        id: String,
+        /// Draw K training-augmented copies (plus the test-time crop first) instead of the original.
+        #[arg(long)]
+        augment: Option<usize>,
+        /// Seed of the augmentation.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Leave out the negatives.
+        #[arg(long)]
+        no_negatives: bool,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn embedded_dataset() -> PathBuf {
+    // From the workspace root (how the README runs it) or from anywhere via the crate path.
+    let local = PathBuf::from(EMBEDDED);
+    if local.is_dir() {
+        local
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(EMBEDDED)
+    }
+}
+
+fn open(dataset: Option<PathBuf>, z: Option<PathBuf>) -> Result<CornellDataset> {
+    let dir = dataset.unwrap_or_else(embedded_dataset);
+    if let Some(z) = &z {
+        // Parse first so a bad z.txt is reported on its own.
+        read_z_file(z)?;
+    }
+    Ok(CornellDataset::open(
+        &dir,
+        &OpenOptions {
+            z_file: z,
+            ..Default::default()
+        },
+    )?)
+}
+
+fn inspect(
+    ds: &CornellDataset,
+    split: SplitKind,
+    seed: u64,
+    folds: usize,
+    verify: bool,
+) -> Result<()> {
+    let s = ds.stats();
+    println!("dataset: {}", ds.root().display());
+    match ds.layout() {
+        Layout::Release { folders } => println!("layout: release folders {}", folders.join(" ")),
+        Layout::Flat => println!("layout: flat"),
+    }
+    println!("images: {}", s.images);
+    println!("positive rectangles: {}", s.positives);
+    println!("negative rectangles: {}", s.negatives);
+    println!(
+        "dropped NaN rectangles: {} positive, {} negative",
+        s.dropped_nan_pos, s.dropped_nan_neg
+    );
+    for x in ds
+        .samples()
+        .iter()
+        .filter(|x| x.dropped_nan_pos + x.dropped_nan_neg > 0)
+    {
+        println!(
+            "  {}: {} positive, {} negative dropped",
+            x.id, x.dropped_nan_pos, x.dropped_nan_neg
+        );
+    }
+    println!("depth images: {}", s.with_depth);
+    match (s.objects, ds.z_path()) {
+        (Some(n), Some(p)) => println!("objects: {n} (from {})", p.display()),
+        _ => println!("objects: unknown (no z.txt)"),
+    }
+    let f = Folds::new(
+        &ds.ids(),
+        ds.objects(),
+        SplitConfig {
+            kind: split,
+            num_folds: folds,
+            seed,
+        },
+    )?;
+    for w in f.warnings() {
+        eprintln!("warning: {w}");
+    }
+    let sizes: Vec<String> = f.fold_sizes().iter().map(usize::to_string).collect();
+    println!(
+        "{split}-wise folds (seed {seed}, numbered 1..{folds}): {} images",
+        sizes.join(" / ")
+    );
+    if verify {
+        ds.verify_images()?;
+        println!("verified: all {} images decode", s.images);
+    }
+    Ok(())
+}
+
+fn show(
+    ds: &CornellDataset,
+    id: &str,
+    augment: Option<usize>,
+    seed: u64,
+    negatives: bool,
+    out: &Path,
+) -> Result<()> {
+    let id: ImageId = id.parse().map_err(anyhow::Error::msg)?;
+    let sample = ds.get(id)?;
+    let img = sample.load_image()?;
+    let none = Vec::new();
+    let neg = if negatives { &sample.negatives } else { &none };
+    let paint =
+        |mut img: image::RgbImage, pos: &[grasp_geom::GraspRect], neg: &[grasp_geom::GraspRect]| {
+            for r in neg {
+                draw_grasp(&mut img, r, NEGATIVE);
+            }
+            for r in pos {
+                draw_grasp(&mut img, r, POSITIVE);
+            }
+            img
+        };
+    let picture = match augment {
+        None => paint(img, &sample.positives, neg),
+        Some(0) => bail!("--augment needs at least 1 copy"),
+        Some(k) => {
+            let aug = TrainAugment::default();
+            let test = TestTransform::default().apply(&img, &sample.positives, neg);
+            let mut tiles = vec![paint(test.image, &test.positives, &test.negatives)];
+            for copy in 0..k {
+                let key = AugmentKey {
+                    seed,
+                    epoch: 0,
+                    image: id,
+                    copy,
+                };
+                let a = aug.apply(key, &img, &sample.positives, neg);
+                tiles.push(paint(a.image, &a.positives, &a.negatives));
+            }
+            let cols = (tiles.len() as f64).sqrt().ceil() as usize;
+            grid(&tiles, cols)
+        }
+    };
+    picture
+        .save(out)
+        .with_context(|| format!("writing {}", out.display()))?;
+    println!(
+        "wrote {} ({}x{})",
+        out.display(),
+        picture.width(),
+        picture.height()
+    );
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Inspect {
+            dataset,
+            split,
+            z,
+            seed,
+            folds,
+            verify,
+        } => {
+            let ds = open(dataset, z)?;
+            inspect(&ds, split.parse()?, seed, folds, verify)
+        }
+        Command::Synth {
+            out,
+            images,
+            seed,
+            poses_per_object,
+        } => {
+            if poses_per_object == 0 {
+                bail!("--poses-per-object must be at least 1");
+            }
+            let s = write_dataset(
+                &SynthConfig {
+                    images,
+                    seed,
+                    poses_per_object,
+                },
+                &out,
+            )?;
+            println!(
+                "wrote {} images of {} objects ({} positive, {} negative rectangles) to {}",
+                s.images,
+                s.objects,
+                s.positives,
+                s.negatives,
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Show {
+            dataset,
+            id,
+            augment,
+            seed,
+            no_negatives,
+            out,
+        } => {
+            let ds = open(dataset, None)?;
+            show(&ds, &id, augment, seed, !no_negatives, &out)
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the cause chain.
+            let chain: Vec<String> = e.chain().map(ToString::to_string).collect();
+            eprintln!("error: {}", chain.join(": "));
+            ExitCode::FAILURE
+        }
+    }
+}

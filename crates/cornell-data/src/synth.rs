@@ -1,0 +1,690 @@
+//! A deterministic synthetic dataset in the exact Cornell format.
+//!
+//! Every image shows one object on a table-like background (640x480 PNG), with positive grasps
+//! across the object's narrow side and negatives along its long axis (an opening too small to
+//! span it) or off the object (grasping air). Objects are bars, boxes, ellipses, rings,
+//! L-shapes and tool-like compounds (handle + head), each with its own size, colours and
+//! texture; every object appears in `poses_per_object` consecutive images at different
+//! positions and orientations, so object-wise splits mean something. Labels go to
+//! `pcdNNNNcpos.txt` / `pcdNNNNcneg.txt` (CRLF, trailing spaces) and `z.txt`, in the release
+//! layout (`01/pcd0100r.png`, …). No depth images are written.
+//!
+//! Everything derives from the seed through [`SplitMix64::from_key`]: the same seed gives the
+//! same bytes.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+use std::path::Path;
+
+use grasp_geom::{GraspRect, Point, Similarity};
+use image::{Rgb, RgbImage};
+
+use crate::ImageId;
+use crate::error::{DataError, Result};
+use crate::rect_file::format_rect_file;
+use crate::rng::SplitMix64;
+use crate::z_file::{ObjectInfo, ObjectMap};
+
+/// Image width of the generated images (Cornell's).
+pub const WIDTH: u32 = 640;
+/// Image height of the generated images (Cornell's).
+pub const HEIGHT: u32 = 480;
+/// The first image id (Cornell's first is pcd0100).
+pub const FIRST_ID: u32 = 100;
+
+/// Generator settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SynthConfig {
+    /// Number of images.
+    pub images: usize,
+    /// Seed of everything.
+    pub seed: u64,
+    /// Consecutive images per object (Cornell averages 885 / 244 ≈ 3.6).
+    pub poses_per_object: usize,
+}
+
+impl Default for SynthConfig {
+    fn default() -> Self {
+        SynthConfig {
+            images: 40,
+            seed: 0,
+            poses_per_object: 4,
+        }
+    }
+}
+
+/// What was written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SynthSummary {
+    /// Images written.
+    pub images: usize,
+    /// Distinct objects.
+    pub objects: usize,
+    /// Positive rectangles written.
+    pub positives: usize,
+    /// Negative rectangles written.
+    pub negatives: usize,
+}
+
+/// The kinds of object the generator draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShapeKind {
+    /// A long thin bar.
+    Bar,
+    /// A rectangular box, moderately elongated.
+    Box,
+    /// An elongated ellipse.
+    Ellipse,
+    /// A ring (annulus): grasped across its rim.
+    Ring,
+    /// Two bars joined at a right angle.
+    LShape,
+    /// A handle with a perpendicular head (hammer, spatula).
+    Tool,
+}
+
+const KINDS: [ShapeKind; 6] = [
+    ShapeKind::Bar,
+    ShapeKind::Box,
+    ShapeKind::Ellipse,
+    ShapeKind::Ring,
+    ShapeKind::LShape,
+    ShapeKind::Tool,
+];
+
+impl ShapeKind {
+    fn name(self) -> &'static str {
+        match self {
+            ShapeKind::Bar => "bar",
+            ShapeKind::Box => "box",
+            ShapeKind::Ellipse => "ellipse",
+            ShapeKind::Ring => "ring",
+            ShapeKind::LShape => "L-shape",
+            ShapeKind::Tool => "tool",
+        }
+    }
+}
+
+/// A primitive in object-local coordinates (x along the object's main axis, y down).
+#[derive(Debug, Clone, Copy)]
+enum Part {
+    /// Axis-aligned rectangle (local frame) centred at (cx, cy) with half sizes (hx, hy).
+    Rect { cx: f64, cy: f64, hx: f64, hy: f64 },
+    /// Axis-aligned ellipse with semi-axes (a, b).
+    Ellipse { cx: f64, cy: f64, a: f64, b: f64 },
+    /// Annulus with radii r_in < r_out.
+    Annulus { r_in: f64, r_out: f64 },
+}
+
+impl Part {
+    fn contains(&self, p: Point) -> bool {
+        match *self {
+            Part::Rect { cx, cy, hx, hy } => (p.x - cx).abs() <= hx && (p.y - cy).abs() <= hy,
+            Part::Ellipse { cx, cy, a, b } => {
+                ((p.x - cx) / a).powi(2) + ((p.y - cy) / b).powi(2) <= 1.0
+            }
+            Part::Annulus { r_in, r_out } => {
+                let r = p.x.hypot(p.y);
+                r >= r_in && r <= r_out
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Texture {
+    Solid,
+    Stripes { period: f64, angle: f64 },
+    Checker { size: f64 },
+    TwoTone,
+}
+
+/// One object identity: shape, look and grasps in its local frame.
+#[derive(Debug, Clone)]
+struct ObjectSpec {
+    kind: ShapeKind,
+    colour_name: &'static str,
+    parts: Vec<Part>,
+    colour: [f64; 3],
+    colour2: [f64; 3],
+    texture: Texture,
+    positives: Vec<GraspRect>,
+    negatives: Vec<GraspRect>,
+}
+
+const PALETTE: [(&str, [f64; 3]); 8] = [
+    ("red", [200.0, 40.0, 35.0]),
+    ("blue", [40.0, 70.0, 190.0]),
+    ("green", [40.0, 150.0, 60.0]),
+    ("yellow", [225.0, 190.0, 40.0]),
+    ("purple", [120.0, 50.0, 160.0]),
+    ("orange", [235.0, 120.0, 30.0]),
+    ("black", [35.0, 35.0, 40.0]),
+    ("teal", [30.0, 140.0, 140.0]),
+];
+
+/// Table-like backgrounds: (base colour, grain colour).
+const BACKGROUNDS: [([f64; 3], [f64; 3]); 4] = [
+    ([196.0, 160.0, 118.0], [170.0, 130.0, 90.0]), // light wood
+    ([175.0, 175.0, 170.0], [160.0, 160.0, 156.0]), // grey laminate
+    ([226.0, 224.0, 216.0], [214.0, 212.0, 204.0]), // white paper
+    ([140.0, 105.0, 75.0], [120.0, 88.0, 60.0]),   // dark wood
+];
+
+fn local_rect(x: f64, y: f64, w: f64, h: f64, angle: f64) -> GraspRect {
+    GraspRect::new(x, y, w, h, angle).expect("finite generator output")
+}
+
+impl ObjectSpec {
+    fn generate(seed: u64, object: usize) -> ObjectSpec {
+        let mut rng = SplitMix64::from_key(&[seed, 1, object as u64]);
+        let kind = KINDS[object % KINDS.len()];
+        let (colour_name, colour) = PALETTE[rng.below(PALETTE.len() as u64) as usize];
+        let colour2 = PALETTE[rng.below(PALETTE.len() as u64) as usize]
+            .1
+            .map(|c| 0.5 * c + 0.5 * 235.0);
+        let texture = match rng.below(4) {
+            0 => Texture::Solid,
+            1 => Texture::Stripes {
+                period: rng.uniform(8.0, 18.0),
+                angle: rng.uniform(0.0, PI),
+            },
+            2 => Texture::Checker {
+                size: rng.uniform(8.0, 16.0),
+            },
+            _ => Texture::TwoTone,
+        };
+        let jaw = rng.uniform(10.0, 18.0);
+        let margin = rng.uniform(6.0, 12.0);
+        let mut pos = Vec::new();
+        let mut neg = Vec::new();
+        let across = FRAC_PI_2; // opening along local y: across a part whose long side is x
+        let parts = match kind {
+            ShapeKind::Bar => {
+                let (l, w) = (rng.uniform(120.0, 180.0), rng.uniform(18.0, 32.0));
+                for t in [-0.3, -0.1, 0.1, 0.3] {
+                    pos.push(local_rect(t * l, 0.0, w + 2.0 * margin, jaw, across));
+                }
+                neg.push(local_rect(0.0, 0.0, 0.5 * l, jaw, 0.0));
+                neg.push(local_rect(
+                    0.2 * l,
+                    -(w / 2.0 + 28.0),
+                    w + 2.0 * margin,
+                    jaw,
+                    across,
+                ));
+                vec![Part::Rect {
+                    cx: 0.0,
+                    cy: 0.0,
+                    hx: l / 2.0,
+                    hy: w / 2.0,
+                }]
+            }
+            ShapeKind::Box => {
+                let l = rng.uniform(80.0, 110.0);
+                let s = rng.uniform(36.0, l / 1.5);
+                for t in [-0.25, 0.0, 0.25] {
+                    pos.push(local_rect(t * l, 0.0, s + 2.0 * margin, jaw + 4.0, across));
+                }
+                neg.push(local_rect(0.0, 0.0, 0.7 * l, jaw + 4.0, 0.0));
+                neg.push(local_rect(
+                    -(l / 2.0 + 30.0),
+                    0.0,
+                    s + 2.0 * margin,
+                    jaw,
+                    across,
+                ));
+                vec![Part::Rect {
+                    cx: 0.0,
+                    cy: 0.0,
+                    hx: l / 2.0,
+                    hy: s / 2.0,
+                }]
+            }
+            ShapeKind::Ellipse => {
+                let (a, b) = (rng.uniform(50.0, 80.0), rng.uniform(16.0, 28.0));
+                for t in [-0.35f64, 0.0, 0.35] {
+                    let half = b * (1.0 - t * t).sqrt();
+                    pos.push(local_rect(
+                        t * a,
+                        0.0,
+                        2.0 * half + 2.0 * margin,
+                        jaw,
+                        across,
+                    ));
+                }
+                neg.push(local_rect(0.0, 0.0, 1.1 * a, jaw, 0.0));
+                neg.push(local_rect(
+                    0.0,
+                    -(b + 30.0),
+                    2.0 * b + 2.0 * margin,
+                    jaw,
+                    across,
+                ));
+                vec![Part::Ellipse {
+                    cx: 0.0,
+                    cy: 0.0,
+                    a,
+                    b,
+                }]
+            }
+            ShapeKind::Ring => {
+                let r_out = rng.uniform(42.0, 60.0);
+                let thick = rng.uniform(12.0, 20.0);
+                let r_mid = r_out - thick / 2.0;
+                let start = rng.uniform(0.0, PI / 2.0);
+                for k in 0..4 {
+                    // Opening radial (angle α), centred on the rim.
+                    let alpha = start + k as f64 * FRAC_PI_2;
+                    let c = Point::new(r_mid * alpha.cos(), -r_mid * alpha.sin());
+                    pos.push(local_rect(c.x, c.y, thick + 2.0 * margin, jaw, alpha));
+                }
+                neg.push(local_rect(0.0, 0.0, 1.2 * r_out, jaw, start + PI / 4.0));
+                neg.push(local_rect(0.0, 0.0, 0.5 * (r_out - thick), jaw, start));
+                vec![Part::Annulus {
+                    r_in: r_out - thick,
+                    r_out,
+                }]
+            }
+            ShapeKind::LShape => {
+                let (a, b, w) = (
+                    rng.uniform(80.0, 120.0),
+                    rng.uniform(60.0, 100.0),
+                    rng.uniform(18.0, 28.0),
+                );
+                // Corner at (-a/2, -b/2) so the shape is roughly centred.
+                let (x0, y0) = (-a / 2.0, -b / 2.0);
+                let arm1 = Part::Rect {
+                    cx: x0 + a / 2.0,
+                    cy: y0 + w / 2.0,
+                    hx: a / 2.0,
+                    hy: w / 2.0,
+                };
+                let arm2 = Part::Rect {
+                    cx: x0 + w / 2.0,
+                    cy: y0 + b / 2.0,
+                    hx: w / 2.0,
+                    hy: b / 2.0,
+                };
+                for t in [0.55, 0.85] {
+                    pos.push(local_rect(
+                        x0 + t * a,
+                        y0 + w / 2.0,
+                        w + 2.0 * margin,
+                        jaw,
+                        across,
+                    ));
+                    pos.push(local_rect(
+                        x0 + w / 2.0,
+                        y0 + t * b,
+                        w + 2.0 * margin,
+                        jaw,
+                        0.0,
+                    ));
+                }
+                neg.push(local_rect(x0 + a / 2.0, y0 + w / 2.0, 0.6 * a, jaw, 0.0));
+                neg.push(local_rect(
+                    x0 + a * 0.6,
+                    y0 + b * 0.6,
+                    w + 2.0 * margin,
+                    jaw,
+                    PI / 4.0,
+                ));
+                vec![arm1, arm2]
+            }
+            ShapeKind::Tool => {
+                let (lh, wh) = (rng.uniform(110.0, 150.0), rng.uniform(14.0, 22.0));
+                let (head_len, head_w) = (rng.uniform(50.0, 75.0), rng.uniform(22.0, 32.0));
+                let handle = Part::Rect {
+                    cx: 0.0,
+                    cy: 0.0,
+                    hx: lh / 2.0,
+                    hy: wh / 2.0,
+                };
+                let head = Part::Rect {
+                    cx: lh / 2.0,
+                    cy: 0.0,
+                    hx: head_w / 2.0,
+                    hy: head_len / 2.0,
+                };
+                for t in [-0.35, -0.15, 0.05] {
+                    pos.push(local_rect(t * lh, 0.0, wh + 2.0 * margin, jaw, across));
+                }
+                neg.push(local_rect(-0.1 * lh, 0.0, 0.5 * lh, jaw, 0.0));
+                neg.push(local_rect(lh / 2.0, 0.0, 0.7 * head_len, jaw, across));
+                vec![handle, head]
+            }
+        };
+        // Hand-labelling noise: small shifts and turns of every rectangle.
+        let mut jitter = |r: GraspRect| {
+            local_rect(
+                r.cx + rng.uniform(-2.0, 2.0),
+                r.cy + rng.uniform(-2.0, 2.0),
+                r.w * rng.uniform(0.95, 1.05),
+                r.h * rng.uniform(0.9, 1.1),
+                r.angle.radians() + rng.uniform(-4.0, 4.0).to_radians(),
+            )
+        };
+        let positives = pos.into_iter().map(&mut jitter).collect();
+        let negatives = neg.into_iter().map(&mut jitter).collect();
+        ObjectSpec {
+            kind,
+            colour_name,
+            parts,
+            colour,
+            colour2,
+            texture,
+            positives,
+            negatives,
+        }
+    }
+
+    fn contains(&self, p: Point) -> bool {
+        self.parts.iter().any(|part| part.contains(p))
+    }
+
+    fn colour_at(&self, p: Point) -> [f64; 3] {
+        let second = match self.texture {
+            Texture::Solid => false,
+            Texture::Stripes { period, angle } => {
+                let s = p.x * angle.cos() + p.y * angle.sin();
+                (s / period).rem_euclid(2.0) < 1.0
+            }
+            Texture::Checker { size } => {
+                ((p.x / size).floor() as i64 + (p.y / size).floor() as i64).rem_euclid(2) == 0
+            }
+            Texture::TwoTone => p.x > 0.0,
+        };
+        let base = if second { self.colour2 } else { self.colour };
+        // Soft lighting from the top of the object's frame.
+        let shade = 1.0 - 0.0015 * p.y;
+        base.map(|c| c * shade)
+    }
+
+    /// Radius of a circle around the local origin that holds the whole object.
+    fn extent(&self) -> f64 {
+        self.parts
+            .iter()
+            .map(|p| match *p {
+                Part::Rect { cx, cy, hx, hy } => (cx.abs() + hx).hypot(cy.abs() + hy),
+                Part::Ellipse { cx, cy, a, b } => cx.hypot(cy) + a.max(b),
+                Part::Annulus { r_out, .. } => r_out,
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+/// One generated image with its labels.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// The image id.
+    pub id: ImageId,
+    /// The 640x480 image.
+    pub image: RgbImage,
+    /// Positive rectangles, image pixels.
+    pub positives: Vec<GraspRect>,
+    /// Negative rectangles, image pixels.
+    pub negatives: Vec<GraspRect>,
+    /// The z.txt entry.
+    pub object: ObjectInfo,
+    /// The kind of object drawn.
+    pub kind: ShapeKind,
+}
+
+fn background(seed: u64, image: usize, bg: usize) -> RgbImage {
+    let mut rng = SplitMix64::from_key(&[seed, 3, image as u64]);
+    let (base, grain) = BACKGROUNDS[bg];
+    let (f1, f2, phase) = (
+        rng.uniform(0.02, 0.05),
+        rng.uniform(0.004, 0.01),
+        rng.uniform(0.0, 6.28),
+    );
+    let light = rng.uniform(-0.08, 0.08);
+    RgbImage::from_fn(WIDTH, HEIGHT, |x, y| {
+        let (xf, yf) = (f64::from(x), f64::from(y));
+        // Wood-like grain: bands along x, wobbling slowly; smooth, so PNGs stay small.
+        let g = 0.5 + 0.5 * (yf * f1 + 3.0 * (xf * f2 + phase).sin()).sin();
+        let l = 1.0 + light * (xf / f64::from(WIDTH) - 0.5);
+        let c =
+            [0, 1, 2].map(|k| ((base[k] * (1.0 - g) + grain[k] * g) * l).clamp(0.0, 255.0) as u8);
+        Rgb(c)
+    })
+}
+
+/// Renders image number `index` (0-based) of a synthetic dataset.
+pub fn render_scene(config: &SynthConfig, index: usize) -> Scene {
+    let object = index / config.poses_per_object.max(1);
+    let spec = ObjectSpec::generate(config.seed, object);
+    let mut rng = SplitMix64::from_key(&[config.seed, 2, index as u64]);
+    let bg = rng.below(BACKGROUNDS.len() as u64) as usize;
+    let mut img = background(config.seed, index, bg);
+    // Pose: near the image centre (inside the 320 centre crop), any orientation.
+    let extent = spec.extent();
+    let room = (150.0 - extent).clamp(10.0, 50.0);
+    let centre = Point::new(
+        320.0 + rng.uniform(-room, room),
+        240.0 + rng.uniform(-room, room),
+    );
+    let phi = rng.uniform(0.0, 2.0 * PI);
+    let pose = Similarity::rotation_about(Point::new(0.0, 0.0), phi)
+        .then(&Similarity::translation(centre.x, centre.y));
+    let inv = pose.inverse();
+
+    // Shadow (offset, darkening) then the object, both with 4x4 supersampled coverage.
+    let r = extent + 8.0;
+    let (x0, x1) = (
+        (centre.x - r).max(0.0) as u32,
+        ((centre.x + r + 6.0).min(f64::from(WIDTH))) as u32,
+    );
+    let (y0, y1) = (
+        (centre.y - r).max(0.0) as u32,
+        ((centre.y + r + 6.0).min(f64::from(HEIGHT))) as u32,
+    );
+    const SS: usize = 4;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let (mut cover, mut shadow) = (0usize, 0usize);
+            let mut acc = [0.0f64; 3];
+            for sy in 0..SS {
+                for sx in 0..SS {
+                    let p = Point::new(
+                        f64::from(x) + (sx as f64 + 0.5) / SS as f64,
+                        f64::from(y) + (sy as f64 + 0.5) / SS as f64,
+                    );
+                    let local = inv.apply(p);
+                    if spec.contains(local) {
+                        cover += 1;
+                        let c = spec.colour_at(local);
+                        for k in 0..3 {
+                            acc[k] += c[k];
+                        }
+                    } else if spec.contains(inv.apply(Point::new(p.x - 4.0, p.y - 5.0))) {
+                        shadow += 1;
+                    }
+                }
+            }
+            if cover == 0 && shadow == 0 {
+                continue;
+            }
+            let n = (SS * SS) as f64;
+            let px = img.get_pixel_mut(x, y);
+            for k in 0..3 {
+                let bgc = f64::from(px.0[k]) * (1.0 - 0.35 * shadow as f64 / n);
+                let obj = if cover > 0 {
+                    acc[k] / cover as f64
+                } else {
+                    0.0
+                };
+                let a = cover as f64 / n;
+                px.0[k] = (bgc * (1.0 - a) + obj * a).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    let place = |rs: &[GraspRect]| rs.iter().map(|r| r.transformed(&pose)).collect::<Vec<_>>();
+    Scene {
+        id: ImageId(FIRST_ID + index as u32),
+        image: img,
+        positives: place(&spec.positives),
+        negatives: place(&spec.negatives),
+        object: ObjectInfo {
+            object: object as u32,
+            description: format!("{} {}", spec.colour_name, spec.kind.name()),
+            background: bg as u32,
+        },
+        kind: spec.kind,
+    }
+}
+
+/// Writes an RGB PNG with the strongest compression (the embedded dataset ships in git).
+fn write_png(img: &RgbImage, path: &Path) -> Result<()> {
+    use image::ImageEncoder;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let file = std::fs::File::create(path).map_err(DataError::io(path))?;
+    let enc = PngEncoder::new_with_quality(
+        std::io::BufWriter::new(file),
+        CompressionType::Best,
+        FilterType::Adaptive,
+    );
+    enc.write_image(
+        img.as_raw(),
+        img.width(),
+        img.height(),
+        image::ExtendedColorType::Rgb8,
+    )
+    .map_err(|e| DataError::Io {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(e),
+    })
+}
+
+/// Writes a synthetic dataset to `out` (created; must be empty or absent) in the release
+/// layout, with z.txt at its root.
+pub fn write_dataset(config: &SynthConfig, out: &Path) -> Result<SynthSummary> {
+    if config.images == 0 {
+        return Err(DataError::Layout {
+            dir: out.to_path_buf(),
+            message: "asked for 0 images".into(),
+        });
+    }
+    if out.exists() {
+        let mut entries = std::fs::read_dir(out).map_err(DataError::io(out))?;
+        if entries.next().is_some() {
+            return Err(DataError::Layout {
+                dir: out.to_path_buf(),
+                message: "is not empty; refusing to write a synthetic dataset over existing files"
+                    .into(),
+            });
+        }
+    }
+    let mut summary = SynthSummary::default();
+    let mut z = String::new();
+    for index in 0..config.images {
+        let scene = render_scene(config, index);
+        let folder = out.join(scene.id.release_folder());
+        std::fs::create_dir_all(&folder).map_err(DataError::io(&folder))?;
+        let png = folder.join(format!("{}r.png", scene.id));
+        write_png(&scene.image, &png)?;
+        for (suffix, rects) in [("cpos", &scene.positives), ("cneg", &scene.negatives)] {
+            let path = folder.join(format!("{}{suffix}.txt", scene.id));
+            std::fs::write(&path, format_rect_file(rects)).map_err(DataError::io(&path))?;
+        }
+        z.push_str(&ObjectMap::format_lines([(
+            scene.id,
+            &scene.object,
+            scene.positives.len(),
+        )]));
+        summary.images += 1;
+        summary.positives += scene.positives.len();
+        summary.negatives += scene.negatives.len();
+    }
+    summary.objects = config.images.div_ceil(config.poses_per_object.max(1));
+    let zpath = out.join("z.txt");
+    std::fs::write(&zpath, z).map_err(DataError::io(&zpath))?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec_positive_is_feasible(spec: &ObjectSpec, r: &GraspRect) -> bool {
+        // The centre lies on the object and the opening edge's ends lie off it: the gripper
+        // fingers land on both sides of the part it closes on.
+        let [p0, p1, p2, p3] = r.corners();
+        let mid_a = Point::new((p0.x + p3.x) / 2.0, (p0.y + p3.y) / 2.0);
+        let mid_b = Point::new((p1.x + p2.x) / 2.0, (p1.y + p2.y) / 2.0);
+        spec.contains(r.center()) && !spec.contains(mid_a) && !spec.contains(mid_b)
+    }
+
+    #[test]
+    fn positives_span_the_object_and_negatives_do_not() {
+        for object in 0..24 {
+            let spec = ObjectSpec::generate(5, object);
+            assert!(!spec.positives.is_empty() && !spec.negatives.is_empty());
+            for r in &spec.positives {
+                assert!(
+                    spec_positive_is_feasible(&spec, r),
+                    "{:?} positive {r:?}",
+                    spec.kind
+                );
+            }
+            for r in &spec.negatives {
+                assert!(
+                    !spec_positive_is_feasible(&spec, r),
+                    "{:?} negative {r:?} looks graspable",
+                    spec.kind
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn scenes_are_deterministic_and_inside_the_crop() {
+        let cfg = SynthConfig {
+            images: 12,
+            seed: 11,
+            poses_per_object: 3,
+        };
+        for i in 0..cfg.images {
+            let a = render_scene(&cfg, i);
+            assert_eq!(a.object.object as usize, i / 3);
+            for r in &a.positives {
+                // Every positive centre inside the 320x320 centre crop [160, 480) x [80, 400).
+                assert!(
+                    (160.0..480.0).contains(&r.cx) && (80.0..400.0).contains(&r.cy),
+                    "{r:?}"
+                );
+            }
+            if i < 2 {
+                let b = render_scene(&cfg, i);
+                assert_eq!(a.image, b.image);
+                assert_eq!(a.positives, b.positives);
+            }
+        }
+        // Same object, different pose in the next image.
+        let (a, b) = (render_scene(&cfg, 0), render_scene(&cfg, 1));
+        assert_eq!(a.object.object, b.object.object);
+        assert_ne!(a.positives[0], b.positives[0]);
+    }
+
+    #[test]
+    fn object_pixels_sit_under_positive_centres() {
+        let cfg = SynthConfig {
+            images: 6,
+            seed: 2,
+            poses_per_object: 1,
+        };
+        for i in 0..6 {
+            let s = render_scene(&cfg, i);
+            let plain = background(cfg.seed, i, s.object.background as usize);
+            let changed = s
+                .positives
+                .iter()
+                .filter(|r| {
+                    s.image.get_pixel(r.cx as u32, r.cy as u32)
+                        != plain.get_pixel(r.cx as u32, r.cy as u32)
+                })
+                .count();
+            assert_eq!(changed, s.positives.len(), "image {i} ({:?})", s.kind);
+        }
+    }
+}
