@@ -51,9 +51,9 @@ pub fn draw_segment(img: &mut RgbImage, a: Point, b: Point, color: [u8; 3], thic
             let alpha = (r + 0.5 - dist).clamp(0.0, 1.0);
             if alpha > 0.0 {
                 let p = img.get_pixel_mut(x, y);
-                for c in 0..3 {
-                    p.0[c] = (f64::from(p.0[c]) * (1.0 - alpha) + f64::from(color[c]) * alpha)
-                        .round() as u8;
+                for (ch, &target) in p.0.iter_mut().zip(&color) {
+                    *ch =
+                        (f64::from(*ch) * (1.0 - alpha) + f64::from(target) * alpha).round() as u8;
                 }
             }
         }

@@ -436,7 +436,7 @@ fn background(seed: u64, image: usize, bg: usize) -> RgbImage {
     let (f1, f2, phase) = (
         rng.uniform(0.02, 0.05),
         rng.uniform(0.004, 0.01),
-        rng.uniform(0.0, 6.28),
+        rng.uniform(0.0, std::f64::consts::TAU),
     );
     let light = rng.uniform(-0.08, 0.08);
     RgbImage::from_fn(WIDTH, HEIGHT, |x, y| {
@@ -507,15 +507,11 @@ pub fn render_scene(config: &SynthConfig, index: usize) -> Scene {
             }
             let n = (SS * SS) as f64;
             let px = img.get_pixel_mut(x, y);
-            for k in 0..3 {
-                let bgc = f64::from(px.0[k]) * (1.0 - 0.35 * shadow as f64 / n);
-                let obj = if cover > 0 {
-                    acc[k] / cover as f64
-                } else {
-                    0.0
-                };
-                let a = cover as f64 / n;
-                px.0[k] = (bgc * (1.0 - a) + obj * a).round().clamp(0.0, 255.0) as u8;
+            let a = cover as f64 / n;
+            for (ch, sum) in px.0.iter_mut().zip(acc) {
+                let bgc = f64::from(*ch) * (1.0 - 0.35 * shadow as f64 / n);
+                let obj = if cover > 0 { sum / cover as f64 } else { 0.0 };
+                *ch = (bgc * (1.0 - a) + obj * a).round().clamp(0.0, 255.0) as u8;
             }
         }
     }

@@ -1,0 +1,177 @@
+//! The parser and pipeline on real Cornell data: `$CORNELL_SAMPLE` (50 images, pcd0100–0149,
+//! as published, CI points it at ../shared/cornell-sample). Skips with a message when unset.
+//!
+//! Expected counts come from `scripts/count-cornell-labels $CORNELL_SAMPLE`, which counts with
+//! find/awk, independently of this code: 50 images, 233 positive and 145 negative rectangles,
+//! none dropped for NaN, 10 depth images.
+
+use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
+use cornell_data::split::{Folds, SplitConfig, SplitKind};
+use cornell_data::{CornellDataset, ImageId, Layout, OpenOptions, cornell_sample_from_env};
+use grasp_geom::{GraspRect, rotated_iou};
+
+fn open() -> Option<CornellDataset> {
+    let dir = cornell_sample_from_env()?;
+    Some(CornellDataset::open(&dir, &OpenOptions::default()).expect("the real sample opens"))
+}
+
+#[test]
+fn counts_match_the_files() {
+    let Some(ds) = open() else { return };
+    let s = ds.stats();
+    assert_eq!(s.images, 50);
+    assert_eq!(s.positives, 233);
+    assert_eq!(s.negatives, 145);
+    assert_eq!((s.dropped_nan_pos, s.dropped_nan_neg), (0, 0));
+    assert_eq!(s.with_depth, 10);
+    assert_eq!(s.objects, None);
+    assert_eq!(
+        ds.layout(),
+        &Layout::Release {
+            folders: vec!["01".into()]
+        }
+    );
+    assert_eq!(ds.ids().first(), Some(&ImageId(100)));
+    assert_eq!(ds.ids().last(), Some(&ImageId(149)));
+    assert!(
+        ds.samples()
+            .iter()
+            .all(|x| (x.width, x.height) == (640, 480))
+    );
+    // pcd0100: 16 lines in cpos, 12 in cneg (wc -l).
+    let first = ds.get(ImageId(100)).unwrap();
+    assert_eq!((first.positives.len(), first.negatives.len()), (4, 3));
+}
+
+#[test]
+fn rectangle_fit_reproduces_the_labelled_corners() {
+    let Some(ds) = open() else { return };
+    let (mut ccw, mut cw, mut worst) = (0, 0, 0.0f64);
+    for s in ds.samples() {
+        let file = cornell_data::rect_file::read_rect_file(&s.files.cpos).unwrap();
+        for (rect, corners) in file.rects.iter().zip(&file.corners) {
+            // Cornell labels are near-rectangles: our corners land within 2 px of theirs
+            // (for either winding, the fit keeps p0 → p1; compare as unordered sets).
+            let mine = rect.corners();
+            for c in corners {
+                let d = mine
+                    .iter()
+                    .map(|m| (m.x - c.x).hypot(m.y - c.y))
+                    .fold(f64::INFINITY, f64::min);
+                worst = worst.max(d);
+            }
+            let refit = GraspRect::from_corners(*corners).unwrap();
+            assert!((rotated_iou(rect, &refit) - 1.0).abs() < 1e-9);
+            // Winding on screen: shoelace sign in (x right, y down) numbers.
+            let area: f64 = (0..4)
+                .map(|i| {
+                    corners[i].x * corners[(i + 1) % 4].y - corners[(i + 1) % 4].x * corners[i].y
+                })
+                .sum();
+            if area < 0.0 { ccw += 1 } else { cw += 1 }
+        }
+    }
+    // Real files mix both windings (pcd0100–0199: 349 counter-clockwise, 124 clockwise).
+    assert!(ccw > 0 && cw > 0, "ccw {ccw} cw {cw}");
+    assert!(worst < 2.0, "worst corner deviation {worst} px");
+}
+
+#[test]
+fn depth_images_decode_as_metres() {
+    let Some(ds) = open() else { return };
+    let s = ds.get(ImageId(100)).unwrap();
+    let depth = s.load_depth().unwrap().expect("pcd0100d.tiff exists");
+    assert_eq!((depth.width, depth.height), (640, 480));
+    assert_eq!(depth.data.len(), 640 * 480);
+    let mut finite: Vec<f32> = depth
+        .data
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    finite.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let median = finite[finite.len() / 2];
+    // A table about half a metre to two metres from the Kinect.
+    assert!((0.3..2.0).contains(&median), "median depth {median} m");
+    assert!(
+        ds.get(ImageId(120))
+            .unwrap()
+            .load_depth()
+            .unwrap()
+            .is_none()
+    );
+}
+
+#[test]
+fn pipeline_keeps_real_grasps_on_content() {
+    let Some(ds) = open() else { return };
+    let aug = TrainAugment::default();
+    let (mut kept, mut total, mut empty_copies) = (0, 0, 0);
+    for s in ds.samples().iter().take(10) {
+        let img = s.load_image().unwrap();
+        let test = TestTransform::default().apply(&img, &s.positives, &s.negatives);
+        assert_eq!(test.image.dimensions(), (512, 512));
+        // Cornell objects sit in the centre: the 320 crop keeps every positive of these images.
+        assert_eq!(test.positives.len(), s.positives.len(), "{}", s.id);
+        for copy in 0..3 {
+            let a = aug.apply(
+                AugmentKey {
+                    seed: 1,
+                    epoch: 0,
+                    image: s.id,
+                    copy,
+                },
+                &img,
+                &s.positives,
+                &s.negatives,
+            );
+            kept += a.positives.len();
+            total += s.positives.len();
+            empty_copies += usize::from(a.positives.is_empty());
+            // Labels map back to the original pixels through the inverse transform.
+            let inv = a.transform.inverse();
+            for r in &a.positives {
+                let back = r.transformed(&inv);
+                assert!(
+                    s.positives.iter().any(|o| o.approx_eq(&back, 1e-6)),
+                    "{}: {back:?}",
+                    s.id
+                );
+            }
+        }
+    }
+    assert_eq!(empty_copies, 0);
+    assert!(kept as f64 >= 0.9 * total as f64, "kept {kept} of {total}");
+}
+
+#[test]
+fn folds_on_the_real_sample() {
+    let Some(ds) = open() else { return };
+    let ids = ds.ids();
+    let image = Folds::new(
+        &ids,
+        None,
+        SplitConfig {
+            kind: SplitKind::Image,
+            num_folds: 5,
+            seed: 0,
+        },
+    )
+    .unwrap();
+    assert_eq!(image.fold_sizes(), vec![10; 5]);
+    let object = Folds::new(
+        &ids,
+        None,
+        SplitConfig {
+            kind: SplitKind::Object,
+            num_folds: 5,
+            seed: 0,
+        },
+    )
+    .unwrap();
+    assert_eq!(object.warnings().len(), 1);
+    assert_eq!(
+        object.test_ids(1).unwrap(),
+        (100..110).map(ImageId).collect::<Vec<_>>()
+    );
+}
