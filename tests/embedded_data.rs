@@ -82,22 +82,25 @@ fn embedded_data_splits_object_wise_and_augments() {
         assert_eq!(
             TestTransform::default()
                 .apply(&img, &s.positives, &s.negatives)
+                .unwrap()
                 .dropped,
             0,
             "{}",
             s.id
         );
-        let a = aug.apply(
-            AugmentKey {
-                seed: 0,
-                epoch: 0,
-                image: s.id,
-                copy: 0,
-            },
-            &img,
-            &s.positives,
-            &s.negatives,
-        );
+        let a = aug
+            .apply(
+                AugmentKey {
+                    seed: 0,
+                    epoch: 0,
+                    image: s.id,
+                    copy: 0,
+                },
+                &img,
+                &s.positives,
+                &s.negatives,
+            )
+            .unwrap();
         assert!(!a.positives.is_empty(), "{}", s.id);
     }
 }

@@ -34,7 +34,10 @@ fn main() {
                 image: ImageId(s.id.0),
                 copy: thread * n + k,
             };
-            black_box(aug.apply(key, &s.image, &s.positives, &s.negatives));
+            black_box(
+                aug.apply(key, &s.image, &s.positives, &s.negatives)
+                    .unwrap(),
+            );
         }
     };
     let rate = |threads: usize, f: &(dyn Fn(usize, usize) + Sync)| {
@@ -55,7 +58,11 @@ fn main() {
     let test = |_: usize, n: usize| {
         for k in 0..n {
             let s = &scenes[k % scenes.len()];
-            black_box(TestTransform::default().apply(&s.image, &s.positives, &s.negatives));
+            black_box(
+                TestTransform::default()
+                    .apply(&s.image, &s.positives, &s.negatives)
+                    .unwrap(),
+            );
         }
     };
     println!(

@@ -31,6 +31,7 @@ use grasp_geom::{GraspRect, Point, Similarity};
 use image::{Rgb, RgbImage};
 
 use crate::ImageId;
+use crate::error::{DataError, Result};
 use crate::rng::SplitMix64;
 
 /// The random part of one augmented copy.
@@ -142,17 +143,30 @@ impl PaperTransform {
         in_crop && in_canvas && in_output
     }
 
+    /// Checks that this transform can be applied to a `width x height` image.
+    pub fn validate(&self, width: u32, height: u32) -> Result<()> {
+        if self.crop == 0 || self.out_size == 0 {
+            return Err(DataError::Transform(format!(
+                "crop ({}) and output size ({}) must be positive",
+                self.crop, self.out_size
+            )));
+        }
+        if width < self.crop || height < self.crop {
+            return Err(DataError::Transform(format!(
+                "a {width}x{height} image is smaller than the {} centre crop",
+                self.crop
+            )));
+        }
+        if !self.rotation_deg.is_finite() {
+            return Err(DataError::Transform("rotation is not finite".into()));
+        }
+        Ok(())
+    }
+
     /// Renders the output image from an original image (one bilinear resampling).
-    ///
-    /// # Panics
-    /// If the image is smaller than the crop (datasets reject such images when opened).
-    pub fn render(&self, src: &RgbImage) -> RgbImage {
+    pub fn render(&self, src: &RgbImage) -> Result<RgbImage> {
         let (w, h) = src.dimensions();
-        assert!(
-            w >= self.crop && h >= self.crop,
-            "image {w}x{h} is smaller than the {} crop",
-            self.crop
-        );
+        self.validate(w, h)?;
         let (ox, oy) = self.crop_origin(w, h);
         let size = (self.crop + 2 * self.pad) as i64;
         let (pad, crop) = (i64::from(self.pad), i64::from(self.crop));
@@ -199,7 +213,7 @@ impl PaperTransform {
                 out.put_pixel(u, v, Rgb(rgb));
             }
         }
-        out
+        Ok(out)
     }
 
     /// Transforms an image and its labels, applying the keep/drop policy of the module docs.
@@ -208,8 +222,9 @@ impl PaperTransform {
         src: &RgbImage,
         positives: &[GraspRect],
         negatives: &[GraspRect],
-    ) -> Augmented {
+    ) -> Result<Augmented> {
         let (w, h) = src.dimensions();
+        self.validate(w, h)?;
         let t = self.forward(w, h);
         let mut dropped = 0;
         let mut keep = |rs: &[GraspRect]| -> Vec<GraspRect> {
@@ -223,13 +238,13 @@ impl PaperTransform {
         };
         let positives = keep(positives);
         let negatives = keep(negatives);
-        Augmented {
-            image: self.render(src),
+        Ok(Augmented {
+            image: self.render(src)?,
             positives,
             negatives,
             transform: t,
             dropped,
-        }
+        })
     }
 }
 
@@ -241,7 +256,7 @@ pub struct TrainAugment {
     /// Padding on every side (paper: 50).
     pub pad: u32,
     /// Largest translation in x and y, inclusive (paper: 50).
-    pub max_shift: i32,
+    pub max_shift: u32,
     /// Rotate by a uniform angle in `[0°, 360°)` (paper: yes).
     pub rotate: bool,
     /// Output side (paper: 512).
@@ -295,6 +310,21 @@ impl TrainAugment {
         }
     }
 
+    /// The items of one training epoch: every image times every copy, image-major
+    /// (`ids.len() * copies` keys; shuffling them is the trainer's business).
+    pub fn epoch_keys(&self, seed: u64, epoch: u64, ids: &[ImageId]) -> Vec<AugmentKey> {
+        ids.iter()
+            .flat_map(|&image| {
+                (0..self.copies).map(move |copy| AugmentKey {
+                    seed,
+                    epoch,
+                    image,
+                    copy,
+                })
+            })
+            .collect()
+    }
+
     /// The concrete transform for some parameters.
     pub fn transform(&self, p: AugmentParams) -> PaperTransform {
         PaperTransform {
@@ -314,7 +344,7 @@ impl TrainAugment {
         src: &RgbImage,
         positives: &[GraspRect],
         negatives: &[GraspRect],
-    ) -> Augmented {
+    ) -> Result<Augmented> {
         self.transform(self.params(key))
             .apply(src, positives, negatives)
     }
@@ -363,7 +393,7 @@ impl TestTransform {
         src: &RgbImage,
         positives: &[GraspRect],
         negatives: &[GraspRect],
-    ) -> Augmented {
+    ) -> Result<Augmented> {
         self.transform().apply(src, positives, negatives)
     }
 }
@@ -425,7 +455,7 @@ mod tests {
                 image: ImageId(100),
                 copy,
             };
-            let out = aug.apply(key, &img, &[rect], &[]);
+            let out = aug.apply(key, &img, &[rect], &[]).unwrap();
             assert_eq!(out.image.dimensions(), (512, 512));
             assert_eq!(out.positives.len(), 1, "copy {copy}: {:?}", aug.params(key));
             assert_label_on_pixels(&out.image, &out.positives[0]);
@@ -441,7 +471,7 @@ mod tests {
     fn test_transform_is_crop_and_scale() {
         let rect = GraspRect::from_degrees(330.0, 230.0, 60.0, 20.0, -40.0).unwrap();
         let img = painted(&rect);
-        let out = TestTransform::default().apply(&img, &[rect], &[]);
+        let out = TestTransform::default().apply(&img, &[rect], &[]).unwrap();
         let t = out.transform;
         // Crop origin (160, 80) → (0, 0); the far corner (480, 400) → (512, 512).
         let a = t.apply(Point::new(160.0, 80.0));
@@ -467,7 +497,9 @@ mod tests {
         // x = 100 is left of the 320 crop (which starts at x = 160).
         let outside = GraspRect::from_degrees(100.0, 240.0, 30.0, 10.0, 0.0).unwrap();
         let inside = GraspRect::from_degrees(320.0, 240.0, 30.0, 10.0, 0.0).unwrap();
-        let out = TestTransform::default().apply(&img, &[inside, outside], &[outside]);
+        let out = TestTransform::default()
+            .apply(&img, &[inside, outside], &[outside])
+            .unwrap();
         assert_eq!(out.positives.len(), 1);
         assert_eq!(out.negatives.len(), 0);
         assert_eq!(out.dropped, 2);
@@ -476,9 +508,45 @@ mod tests {
             pad: 50,
             ..Default::default()
         }
-        .apply(&img, &[], &[]);
+        .apply(&img, &[], &[])
+        .unwrap();
         assert_eq!(padded.image.get_pixel(2, 2).0, [0, 0, 0]);
         assert_eq!(padded.image.get_pixel(256, 256).0, [90, 90, 90]);
+    }
+
+    #[test]
+    fn invalid_settings_are_errors_not_panics() {
+        let small = RgbImage::new(300, 300);
+        let e = TestTransform::default()
+            .apply(&small, &[], &[])
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "augmentation: a 300x300 image is smaller than the 320 centre crop"
+        );
+        let zero = TestTransform {
+            out_size: 0,
+            ..Default::default()
+        };
+        assert!(zero.apply(&RgbImage::new(640, 480), &[], &[]).is_err());
+    }
+
+    #[test]
+    fn an_epoch_is_every_image_times_every_copy() {
+        let aug = TrainAugment::default();
+        let keys = aug.epoch_keys(1, 2, &[ImageId(100), ImageId(101)]);
+        assert_eq!(keys.len(), 50);
+        assert_eq!(
+            keys[26],
+            AugmentKey {
+                seed: 1,
+                epoch: 2,
+                image: ImageId(101),
+                copy: 1
+            }
+        );
+        let three = TrainAugment { copies: 3, ..aug };
+        assert_eq!(three.epoch_keys(1, 2, &[ImageId(100)]).len(), 3);
     }
 
     #[test]

@@ -145,6 +145,9 @@ pub enum DataError {
         /// What is wrong.
         message: String,
     },
+    /// An augmentation setting that cannot be applied (e.g. a crop larger than the image).
+    #[error("augmentation: {0}")]
+    Transform(String),
     /// An image id that is not in the dataset.
     #[error("no image `{id}` in dataset {}", dir.display())]
     UnknownImage {

@@ -202,7 +202,7 @@ fn show(
         Some(0) => bail!("--augment needs at least 1 copy"),
         Some(k) => {
             let aug = TrainAugment::default();
-            let test = TestTransform::default().apply(&img, &sample.positives, neg);
+            let test = TestTransform::default().apply(&img, &sample.positives, neg)?;
             let mut tiles = vec![paint(test.image, &test.positives, &test.negatives)];
             for copy in 0..k {
                 let key = AugmentKey {
@@ -211,7 +211,7 @@ fn show(
                     image: id,
                     copy,
                 };
-                let a = aug.apply(key, &img, &sample.positives, neg);
+                let a = aug.apply(key, &img, &sample.positives, neg)?;
                 tiles.push(paint(a.image, &a.positives, &a.negatives));
             }
             let cols = (tiles.len() as f64).sqrt().ceil() as usize;

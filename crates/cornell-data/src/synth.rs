@@ -555,10 +555,15 @@ fn write_png(img: &RgbImage, path: &Path) -> Result<()> {
 /// Writes a synthetic dataset to `out` (created; must be empty or absent) in the release
 /// layout, with z.txt at its root.
 pub fn write_dataset(config: &SynthConfig, out: &Path) -> Result<SynthSummary> {
-    if config.images == 0 {
+    // Ids are four digits (pcd0100 … pcd9999), as in Cornell.
+    if config.images == 0 || config.images > (10_000 - FIRST_ID) as usize {
         return Err(DataError::Layout {
             dir: out.to_path_buf(),
-            message: "asked for 0 images".into(),
+            message: format!(
+                "asked for {} images; the generator writes 1 to {} (ids pcd0100 to pcd9999)",
+                config.images,
+                10_000 - FIRST_ID
+            ),
         });
     }
     if out.exists() {

@@ -109,22 +109,26 @@ fn pipeline_keeps_real_grasps_on_content() {
     let (mut kept, mut total, mut empty_copies) = (0, 0, 0);
     for s in ds.samples().iter().take(10) {
         let img = s.load_image().unwrap();
-        let test = TestTransform::default().apply(&img, &s.positives, &s.negatives);
+        let test = TestTransform::default()
+            .apply(&img, &s.positives, &s.negatives)
+            .unwrap();
         assert_eq!(test.image.dimensions(), (512, 512));
         // Cornell objects sit in the centre: the 320 crop keeps every positive of these images.
         assert_eq!(test.positives.len(), s.positives.len(), "{}", s.id);
         for copy in 0..3 {
-            let a = aug.apply(
-                AugmentKey {
-                    seed: 1,
-                    epoch: 0,
-                    image: s.id,
-                    copy,
-                },
-                &img,
-                &s.positives,
-                &s.negatives,
-            );
+            let a = aug
+                .apply(
+                    AugmentKey {
+                        seed: 1,
+                        epoch: 0,
+                        image: s.id,
+                        copy,
+                    },
+                    &img,
+                    &s.positives,
+                    &s.negatives,
+                )
+                .unwrap();
             kept += a.positives.len();
             total += s.positives.len();
             empty_copies += usize::from(a.positives.is_empty());
