@@ -18,7 +18,6 @@ pub mod draw;
 mod error;
 mod id;
 pub mod rect_file;
-pub mod rng;
 pub mod split;
 pub mod synth;
 pub mod z_file;
@@ -28,6 +27,7 @@ pub use dataset::{
     OpenOptions, SampleFiles, image_dimensions, load_depth, load_rgb,
 };
 pub use error::{DataError, RectLineProblem, Result};
+pub use grasp_geom::rng;
 pub use id::ImageId;
 
 /// The real Cornell sample for tests: `$CORNELL_SAMPLE` (relative paths are taken from the

@@ -43,6 +43,7 @@ mod metric;
 mod nms;
 mod polygon;
 mod rect;
+pub mod rng;
 mod transform;
 
 pub use angle::GraspAngle;

@@ -4,8 +4,27 @@
 //! inclined NMS.
 //!
 //! Built on Burn 0.22 (no backend type parameter: tensors carry their device). Geometry and the
-//! angle convention come from [`grasp_geom`].
+//! angle convention come from [`grasp_geom`]. Pieces, each with one job:
+//!
+//! - [`backbone`]: ResNet-18/34/50/101 up to `layer3` (C4), frozen BN, torchvision weights;
+//! - [`anchors`], [`box_coder`], [`matcher`], [`sampler`]: torchvision's detection utilities;
+//! - [`rpn`]: head, proposal selection, anchor targets;
+//! - [`roi_align`], [`roi_heads`]: multi-pooled triple-task head and its targets;
+//! - [`loss`]: loss functions and the named [`Losses`];
+//! - [`model`]: [`R2cnn`] with `forward_train` and `forward_infer`.
 
+pub mod anchors;
 pub mod backbone;
+pub mod box_coder;
+pub mod input;
+pub mod loss;
+pub mod matcher;
+pub mod model;
+pub mod roi_align;
+pub mod roi_heads;
+pub mod rpn;
+pub mod sampler;
 
 pub use backbone::{ResNetC4, ResNetC4Config, ResNetDepth};
+pub use loss::Losses;
+pub use model::{Grasp, R2cnn, R2cnnConfig};

@@ -1,8 +1,10 @@
-//! A tiny, dependency-free, forever-stable random stream.
+//! A tiny, dependency-free, forever-stable random stream, shared by every crate.
 //!
-//! Splits and augmentation must give the same result for the same seed on every machine and
-//! with every version of every dependency, so the project does not rely on `rand`'s
-//! algorithms (which may change between releases). SplitMix64 (Steele, Lea, Flood 2014) is
+//! Splits, augmentation and the detector's anchor/proposal sampling must give the same result
+//! for the same seed on every machine and with every version of every dependency, so the
+//! project does not rely on `rand`'s algorithms (which may change between releases). It lives
+//! in the geometry crate only because that is the one dependency-free crate everything
+//! already uses. SplitMix64 (Steele, Lea, Flood 2014) is
 //! small, fast and passes BigCrush; it is plenty for shuffles and augmentation parameters.
 
 /// SplitMix64 generator.
