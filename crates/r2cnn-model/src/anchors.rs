@@ -55,7 +55,12 @@ impl AnchorConfig {
             for x in 0..width {
                 let (cx, cy) = ((x as f64 + 0.5) * s, (y as f64 + 0.5) * s);
                 for &(w, h) in &base {
-                    out.push(AxisBox::new(cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0));
+                    out.push(AxisBox::new(
+                        cx - w / 2.0,
+                        cy - h / 2.0,
+                        cx + w / 2.0,
+                        cy + h / 2.0,
+                    ));
                 }
             }
         }

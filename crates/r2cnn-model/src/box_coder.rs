@@ -25,9 +25,13 @@ pub struct AxisBoxCoder {
 
 impl AxisBoxCoder {
     /// torchvision's RPN coder.
-    pub const RPN: AxisBoxCoder = AxisBoxCoder { weights: [1.0, 1.0, 1.0, 1.0] };
+    pub const RPN: AxisBoxCoder = AxisBoxCoder {
+        weights: [1.0, 1.0, 1.0, 1.0],
+    };
     /// torchvision's RoI-head coder.
-    pub const ROI: AxisBoxCoder = AxisBoxCoder { weights: [10.0, 10.0, 5.0, 5.0] };
+    pub const ROI: AxisBoxCoder = AxisBoxCoder {
+        weights: [10.0, 10.0, 5.0, 5.0],
+    };
 
     /// Regression target of `target` relative to `reference` (both with positive size).
     pub fn encode(&self, reference: &AxisBox, target: &AxisBox) -> [f64; 4] {
@@ -36,7 +40,12 @@ impl AxisBoxCoder {
         let (x, y) = target.center();
         let (w, h) = (target.width(), target.height());
         let [wx, wy, ww, wh] = self.weights;
-        [wx * (x - xa) / wa, wy * (y - ya) / ha, ww * (w / wa).ln(), wh * (h / ha).ln()]
+        [
+            wx * (x - xa) / wa,
+            wy * (y - ya) / ha,
+            ww * (w / wa).ln(),
+            wh * (h / ha).ln(),
+        ]
     }
 
     /// The box that `deltas` describe relative to `reference`.
@@ -62,7 +71,9 @@ pub struct RotatedBoxCoder {
 impl Default for RotatedBoxCoder {
     fn default() -> Self {
         // The RoI-head weights for (x, y, w, h), and θ in radians.
-        RotatedBoxCoder { weights: [10.0, 10.0, 5.0, 5.0, 1.0] }
+        RotatedBoxCoder {
+            weights: [10.0, 10.0, 5.0, 5.0, 1.0],
+        }
     }
 }
 
@@ -112,7 +123,10 @@ mod tests {
         }
         for coder in [AxisBoxCoder::RPN, AxisBoxCoder::ROI] {
             let back = coder.decode(&anchor, coder.encode(&anchor, &gt));
-            assert!((back.x1 - gt.x1).abs() < 1e-9 && (back.y2 - gt.y2).abs() < 1e-9, "{back:?}");
+            assert!(
+                (back.x1 - gt.x1).abs() < 1e-9 && (back.y2 - gt.y2).abs() < 1e-9,
+                "{back:?}"
+            );
         }
         // Huge log-size deltas are clamped, not infinite.
         let b = AxisBoxCoder::RPN.decode(&anchor, [0.0, 0.0, 1e6, 1e6]);

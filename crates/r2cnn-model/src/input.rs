@@ -22,11 +22,20 @@ pub fn images_to_tensor(images: &[&RgbImage], device: &Device) -> Tensor<4> {
     let (w, h) = (w as usize, h as usize);
     let mut data = Vec::with_capacity(images.len() * 3 * h * w);
     for img in images {
-        assert_eq!(img.dimensions(), (w as u32, h as u32), "a batch holds images of one size");
+        assert_eq!(
+            img.dimensions(),
+            (w as u32, h as u32),
+            "a batch holds images of one size"
+        );
         let raw = img.as_raw();
         for c in 0..3 {
             let (m, s) = (IMAGENET_MEAN[c], IMAGENET_STD[c]);
-            data.extend(raw[c..].iter().step_by(3).map(|&v| (f32::from(v) / 255.0 - m) / s));
+            data.extend(
+                raw[c..]
+                    .iter()
+                    .step_by(3)
+                    .map(|&v| (f32::from(v) / 255.0 - m) / s),
+            );
         }
     }
     Tensor::from_data(TensorData::new(data, [images.len(), 3, h, w]), device)

@@ -28,7 +28,11 @@ pub struct Losses {
 impl Losses {
     /// `L_RPN + L_GCD`: what training differentiates.
     pub fn total(&self) -> Tensor<1> {
-        self.rpn_cls.clone() + self.rpn_reg.clone() + self.cls.clone() + self.hbox.clone() + self.rbox.clone()
+        self.rpn_cls.clone()
+            + self.rpn_reg.clone()
+            + self.cls.clone()
+            + self.hbox.clone()
+            + self.rbox.clone()
     }
 
     /// `(name, value)` pairs for logging, in a fixed order.
@@ -60,7 +64,10 @@ pub fn binary_cross_entropy_with_logits(logits: Tensor<1>, targets: Tensor<1>) -
 
 /// Softmax cross-entropy from logits `[R, K]` and one-hot targets `[R, K]`, per row `[R]`.
 pub fn cross_entropy_one_hot(logits: Tensor<2>, one_hot: Tensor<2>) -> Tensor<1> {
-    (log_softmax(logits, 1) * one_hot).sum_dim(1).squeeze_dim::<1>(1).neg()
+    (log_softmax(logits, 1) * one_hot)
+        .sum_dim(1)
+        .squeeze_dim::<1>(1)
+        .neg()
 }
 
 /// The angle part of an inclined-box residual, `pred − target` wrapped into `[-π/2, π/2)`
@@ -99,12 +106,19 @@ mod tests {
     #[test]
     fn bce_and_ce_values() {
         // x = 0: ln 2 for either label; x = 3, y = 1: ln(1 + e^−3) = 0.048587.
-        let v = vals(binary_cross_entropy_with_logits(t1(&[0.0, 0.0, 3.0]), t1(&[1.0, 0.0, 1.0])));
+        let v = vals(binary_cross_entropy_with_logits(
+            t1(&[0.0, 0.0, 3.0]),
+            t1(&[1.0, 0.0, 1.0]),
+        ));
         assert!((v[0] - 2f32.ln()).abs() < 1e-6 && (v[1] - 2f32.ln()).abs() < 1e-6);
         assert!((v[2] - (1.0 + (-3f32).exp()).ln()).abs() < 1e-6);
         // Logits (0, ln 3): p = (1/4, 3/4); target class 1 → −ln 0.75.
-        let logits = Tensor::<2>::from_data(TensorData::new(vec![0.0f32, 3f32.ln()], [1, 2]), &Device::flex());
-        let one_hot = Tensor::<2>::from_data(TensorData::new(vec![0.0f32, 1.0], [1, 2]), &Device::flex());
+        let logits = Tensor::<2>::from_data(
+            TensorData::new(vec![0.0f32, 3f32.ln()], [1, 2]),
+            &Device::flex(),
+        );
+        let one_hot =
+            Tensor::<2>::from_data(TensorData::new(vec![0.0f32, 1.0], [1, 2]), &Device::flex());
         let v = vals(cross_entropy_one_hot(logits, one_hot));
         assert!((v[0] + 0.75f32.ln()).abs() < 1e-6);
     }

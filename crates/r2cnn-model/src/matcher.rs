@@ -34,9 +34,12 @@ impl Matcher {
         }
         for (r, slot) in out.iter_mut().enumerate() {
             // Best ground truth for this box; ties go to the lowest index.
-            let (g, best) = iou.iter().enumerate().fold((0, f64::NEG_INFINITY), |acc, (g, row)| {
-                if row[r] > acc.1 { (g, row[r]) } else { acc }
-            });
+            let (g, best) = iou
+                .iter()
+                .enumerate()
+                .fold((0, f64::NEG_INFINITY), |acc, (g, row)| {
+                    if row[r] > acc.1 { (g, row[r]) } else { acc }
+                });
             *slot = if best >= self.fg_iou_thresh {
                 Match::Foreground(g)
             } else if best < self.bg_iou_thresh {
@@ -54,9 +57,12 @@ impl Matcher {
                 for (r, &v) in row.iter().enumerate() {
                     if v == best {
                         // torchvision keeps the box's own best ground truth here.
-                        let (g, _) = iou.iter().enumerate().fold((0, f64::NEG_INFINITY), |acc, (g, row)| {
-                            if row[r] > acc.1 { (g, row[r]) } else { acc }
-                        });
+                        let (g, _) =
+                            iou.iter()
+                                .enumerate()
+                                .fold((0, f64::NEG_INFINITY), |acc, (g, row)| {
+                                    if row[r] > acc.1 { (g, row[r]) } else { acc }
+                                });
                         out[r] = Match::Foreground(g);
                     }
                 }
@@ -72,17 +78,43 @@ mod tests {
 
     #[test]
     fn thresholds_and_low_quality_matches() {
-        let m = Matcher { fg_iou_thresh: 0.7, bg_iou_thresh: 0.3, allow_low_quality_matches: false };
+        let m = Matcher {
+            fg_iou_thresh: 0.7,
+            bg_iou_thresh: 0.3,
+            allow_low_quality_matches: false,
+        };
         // Two ground truths, four boxes.
         let iou = vec![vec![0.8, 0.5, 0.1, 0.0], vec![0.75, 0.2, 0.25, 0.0]];
-        assert_eq!(m.assign(&iou, 4), vec![Match::Foreground(0), Match::Ignore, Match::Background, Match::Background]);
+        assert_eq!(
+            m.assign(&iou, 4),
+            vec![
+                Match::Foreground(0),
+                Match::Ignore,
+                Match::Background,
+                Match::Background
+            ]
+        );
         // Ground truth 1's best box is box 0 (0.75, already taken by gt 0 with 0.8) — it stays
         // with gt 0; gt 0's best is box 0 too. Box 2 is gt 1's second best: not promoted.
-        let low = Matcher { allow_low_quality_matches: true, ..m };
-        assert_eq!(low.assign(&iou, 4), vec![Match::Foreground(0), Match::Ignore, Match::Background, Match::Background]);
+        let low = Matcher {
+            allow_low_quality_matches: true,
+            ..m
+        };
+        assert_eq!(
+            low.assign(&iou, 4),
+            vec![
+                Match::Foreground(0),
+                Match::Ignore,
+                Match::Background,
+                Match::Background
+            ]
+        );
         // A ground truth whose best overlap is only 0.4 still gets its box.
         let iou = vec![vec![0.4, 0.1]];
-        assert_eq!(low.assign(&iou, 2), vec![Match::Foreground(0), Match::Background]);
+        assert_eq!(
+            low.assign(&iou, 2),
+            vec![Match::Foreground(0), Match::Background]
+        );
         assert_eq!(m.assign(&iou, 2), vec![Match::Ignore, Match::Background]);
         assert_eq!(m.assign(&[], 3), vec![Match::Background; 3]);
     }

@@ -10,7 +10,9 @@ use grasp_geom::{AxisBox, GraspRect, ScoredGrasp, rotated_nms};
 use crate::anchors::AnchorConfig;
 use crate::backbone::{ResNetC4, ResNetC4Config};
 use crate::box_coder::{AxisBoxCoder, RotatedBoxCoder};
-use crate::loss::{Losses, angle_residual, binary_cross_entropy_with_logits, cross_entropy_one_hot, smooth_l1};
+use crate::loss::{
+    Losses, angle_residual, binary_cross_entropy_with_logits, cross_entropy_one_hot, smooth_l1,
+};
 use crate::roi_heads::{RoiHeads, RoiHeadsConfig, roi_targets};
 use crate::rpn::{RpnConfig, RpnHead, rpn_targets, select_proposals};
 
@@ -84,15 +86,26 @@ impl R2cnnConfig {
 }
 
 fn host(t: Tensor<2>) -> Vec<f32> {
-    t.detach().into_data().convert::<f32>().try_to_vec().expect("float data")
+    t.detach()
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .expect("float data")
 }
 
 fn host3(t: Tensor<3>) -> Vec<f32> {
-    t.detach().into_data().convert::<f32>().try_to_vec().expect("float data")
+    t.detach()
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .expect("float data")
 }
 
 fn int_tensor(v: &[usize], device: &Device) -> Tensor<1, Int> {
-    Tensor::from_data(TensorData::new(v.iter().map(|&i| i as i64).collect::<Vec<_>>(), [v.len()]), device)
+    Tensor::from_data(
+        TensorData::new(v.iter().map(|&i| i as i64).collect::<Vec<_>>(), [v.len()]),
+        device,
+    )
 }
 
 fn float2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
@@ -109,7 +122,12 @@ impl R2cnn {
     ///
     /// # Shapes
     /// `images: [N, 3, H, W]`, `targets.len() == N`
-    pub fn forward_train(&self, images: Tensor<4>, targets: &[Vec<GraspRect>], rng: &mut SplitMix64) -> Losses {
+    pub fn forward_train(
+        &self,
+        images: Tensor<4>,
+        targets: &[Vec<GraspRect>],
+        rng: &mut SplitMix64,
+    ) -> Losses {
         let [n, _, img_h, img_w] = images.dims();
         assert_eq!(n, targets.len(), "one target list per image");
         let device = images.device();
@@ -122,19 +140,19 @@ impl R2cnn {
         let del = host3(rpn.deltas.clone());
         let rotated = RotatedBoxCoder::default();
 
-        let (mut rpn_idx, mut rpn_lab, mut rpn_pos, mut rpn_tgt) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut rpn_idx, mut rpn_lab, mut rpn_pos, mut rpn_tgt) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut roi_boxes = Vec::with_capacity(n);
-        let (mut labels, mut fg_rows, mut hbox_t, mut rbox_t) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut labels, mut fg_rows, mut hbox_t, mut rbox_t) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (i, gts) in targets.iter().enumerate() {
             let gt_boxes: Vec<AxisBox> = gts.iter().map(GraspRect::bounding_box).collect();
             let t = rpn_targets(&anchors, &gt_boxes, &cfg.rpn, rng);
-            let base = rpn_idx.len();
             rpn_idx.extend(t.indices.iter().map(|&a| i * k + a));
             rpn_lab.extend(t.labels.iter().copied());
             for (j, d) in t.regression {
                 rpn_pos.push(i * k + t.indices[j]);
                 rpn_tgt.extend(d.map(|v| v as f32));
-                let _ = base;
             }
             let proposals: Vec<AxisBox> = select_proposals(
                 &anchors,
@@ -162,22 +180,36 @@ impl R2cnn {
 
         // L_RPN: log loss over the sampled anchors, smooth-L1 over the positives.
         let sampled = rpn_idx.len().max(1) as f64;
-        let logits = rpn.objectness.reshape([n * k]).select(0, int_tensor(&rpn_idx, &device));
+        let logits = rpn
+            .objectness
+            .reshape([n * k])
+            .select(0, int_tensor(&rpn_idx, &device));
         let lab = Tensor::<1>::from_data(TensorData::new(rpn_lab, [rpn_idx.len()]), &device);
-        let rpn_cls = binary_cross_entropy_with_logits(logits, lab).mean().reshape([1]);
+        let rpn_cls = binary_cross_entropy_with_logits(logits, lab)
+            .mean()
+            .reshape([1]);
         let rpn_reg = if rpn_pos.is_empty() {
             Tensor::zeros([1], &device)
         } else {
-            let pred = rpn.deltas.reshape([n * k, 4]).select(0, int_tensor(&rpn_pos, &device));
+            let pred = rpn
+                .deltas
+                .reshape([n * k, 4])
+                .select(0, int_tensor(&rpn_pos, &device));
             let diff = pred - float2(rpn_tgt, 4, &device);
-            smooth_l1(diff, cfg.rpn.smooth_l1_beta).sum().reshape([1]) * (cfg.lambda_rpn_reg / sampled)
+            smooth_l1(diff, cfg.rpn.smooth_l1_beta).sum().reshape([1])
+                * (cfg.lambda_rpn_reg / sampled)
         };
 
         // L_GCD: grasp log loss over sampled proposals, box losses over the grasp ones.
         let out = self.roi_heads.forward(features, &roi_boxes);
         let r = labels.len();
-        let one_hot: Vec<f32> = labels.iter().flat_map(|&l| if l == 1 { [0.0, 1.0] } else { [1.0, 0.0] }).collect();
-        let cls = cross_entropy_one_hot(out.class_logits, float2(one_hot, 2, &device)).mean().reshape([1]);
+        let one_hot: Vec<f32> = labels
+            .iter()
+            .flat_map(|&l| if l == 1 { [0.0, 1.0] } else { [1.0, 0.0] })
+            .collect();
+        let cls = cross_entropy_one_hot(out.class_logits, float2(one_hot, 2, &device))
+            .mean()
+            .reshape([1]);
         let (hbox, rbox) = if fg_rows.is_empty() {
             (Tensor::zeros([1], &device), Tensor::zeros([1], &device))
         } else {
@@ -197,7 +229,13 @@ impl R2cnn {
             let rsum = smooth_l1(xywh, beta).sum() + smooth_l1(theta, beta).sum();
             (hbox, rsum.reshape([1]) * (cfg.lambda_rbox / r as f64))
         };
-        Losses { rpn_cls, rpn_reg, cls, hbox, rbox }
+        Losses {
+            rpn_cls,
+            rpn_reg,
+            cls,
+            hbox,
+            rbox,
+        }
     }
 
     /// Inference on one normalised image: grasps in the pixels of `image`, best first, after
@@ -213,14 +251,23 @@ impl R2cnn {
         let features = self.backbone.forward(image);
         let rpn = self.rpn_head.forward(features.clone());
         let anchors = cfg.anchors.grid(rpn.height, rpn.width);
-        let proposals: Vec<AxisBox> = select_proposals(&anchors, &host(rpn.objectness), &host3(rpn.deltas), (img_w, img_h), &cfg.rpn, false)
-            .into_iter()
-            .map(|(b, _)| b)
-            .collect();
+        let proposals: Vec<AxisBox> = select_proposals(
+            &anchors,
+            &host(rpn.objectness),
+            &host3(rpn.deltas),
+            (img_w, img_h),
+            &cfg.rpn,
+            false,
+        )
+        .into_iter()
+        .map(|(b, _)| b)
+        .collect();
         if proposals.is_empty() {
             return Vec::new();
         }
-        let out = self.roi_heads.forward(features, std::slice::from_ref(&proposals));
+        let out = self
+            .roi_heads
+            .forward(features, std::slice::from_ref(&proposals));
         let scores = host(softmax(out.class_logits, 1));
         let hbox = host(out.hbox);
         let rbox = host(out.rbox);
@@ -228,20 +275,39 @@ impl R2cnn {
         let mut grasps: Vec<Grasp> = Vec::new();
         for (i, p) in proposals.iter().enumerate() {
             let score = f64::from(scores[2 * i + 1]);
-            if !(score > cfg.roi_heads.score_thresh) {
+            if score.is_nan() || score <= cfg.roi_heads.score_thresh {
                 continue;
             }
             let d5 = [0, 1, 2, 3, 4].map(|j| f64::from(rbox[5 * i + j]));
             let d4 = [0, 1, 2, 3].map(|j| f64::from(hbox[4 * i + j]));
             let rect = rotated.decode(p, d5);
-            if rect.cx.is_finite() && rect.cy.is_finite() && rect.w.is_finite() && rect.h.is_finite() {
-                grasps.push(Grasp { rect, hbox: AxisBoxCoder::ROI.decode(p, d4).clipped(img_w as f64, img_h as f64), score });
+            if rect.cx.is_finite()
+                && rect.cy.is_finite()
+                && rect.w.is_finite()
+                && rect.h.is_finite()
+            {
+                grasps.push(Grasp {
+                    rect,
+                    hbox: AxisBoxCoder::ROI
+                        .decode(p, d4)
+                        .clipped(img_w as f64, img_h as f64),
+                    score,
+                });
             }
         }
         let limit = cfg.roi_heads.detections_per_img;
         if cfg.inclined_nms {
-            let scored: Vec<ScoredGrasp> = grasps.iter().map(|g| ScoredGrasp { rect: g.rect, score: g.score }).collect();
-            rotated_nms(&scored, cfg.roi_heads.nms_thresh, Some(limit)).into_iter().map(|i| grasps[i]).collect()
+            let scored: Vec<ScoredGrasp> = grasps
+                .iter()
+                .map(|g| ScoredGrasp {
+                    rect: g.rect,
+                    score: g.score,
+                })
+                .collect();
+            rotated_nms(&scored, cfg.roi_heads.nms_thresh, Some(limit))
+                .into_iter()
+                .map(|i| grasps[i])
+                .collect()
         } else {
             grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
             grasps.truncate(limit);

@@ -10,7 +10,9 @@
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use burn::tensor::module::avg_pool2d;
-use burn::tensor::ops::{AvgPoolOptions, GridSampleOptions, GridSamplePaddingMode, InterpolateMode};
+use burn::tensor::ops::{
+    AvgPoolOptions, GridSampleOptions, GridSamplePaddingMode, InterpolateMode,
+};
 use grasp_geom::AxisBox;
 
 /// RoIAlign settings for one output shape.
@@ -65,9 +67,15 @@ impl RoiAlign {
             align_corners: false,
         };
         let samples = features.grid_sample_2d(grid, options); // [1, C, R·gh, gw]
-        let pooled = if sr > 1 { avg_pool2d(samples, AvgPoolOptions::new([sr, sr])) } else { samples };
+        let pooled = if sr > 1 {
+            avg_pool2d(samples, AvgPoolOptions::new([sr, sr]))
+        } else {
+            samples
+        };
         // [1, C, R·out_h, out_w] → [C, R, out_h, out_w] → [R, C, out_h, out_w]
-        pooled.reshape([c, r, self.out_h, self.out_w]).swap_dims(0, 1)
+        pooled
+            .reshape([c, r, self.out_h, self.out_w])
+            .swap_dims(0, 1)
     }
 }
 
@@ -93,7 +101,12 @@ mod tests {
         // Bilinear sampling of a linear function is exact, and so is the bin average: the bin
         // value is f at the bin centre in index space (continuous centre − 0.5).
         let f = ramp(2, 8, 8);
-        let align = RoiAlign { out_h: 2, out_w: 2, spatial_scale: 1.0 / 16.0, sampling_ratio: 2 };
+        let align = RoiAlign {
+            out_h: 2,
+            out_w: 2,
+            spatial_scale: 1.0 / 16.0,
+            sampling_ratio: 2,
+        };
         // Box 16..80 px = feature 1..5; bins 2 wide; bin centres at feature 2 and 4 →
         // index 1.5 and 3.5.
         let out = align.forward(f, &[AxisBox::new(16.0, 16.0, 80.0, 80.0)]);
@@ -118,15 +131,37 @@ mod tests {
     #[test]
     fn several_boxes_and_shapes() {
         let f = ramp(3, 10, 12);
-        let boxes = [AxisBox::new(0.0, 0.0, 64.0, 32.0), AxisBox::new(32.0, 48.0, 160.0, 96.0)];
+        let boxes = [
+            AxisBox::new(0.0, 0.0, 64.0, 32.0),
+            AxisBox::new(32.0, 48.0, 160.0, 96.0),
+        ];
         for (oh, ow) in [(7, 7), (3, 11), (11, 3)] {
-            let out = RoiAlign { out_h: oh, out_w: ow, spatial_scale: 1.0 / 16.0, sampling_ratio: 2 }.forward(f.clone(), &boxes);
+            let out = RoiAlign {
+                out_h: oh,
+                out_w: ow,
+                spatial_scale: 1.0 / 16.0,
+                sampling_ratio: 2,
+            }
+            .forward(f.clone(), &boxes);
             assert_eq!(out.dims(), [2, 3, oh, ow]);
         }
         // Box 2, channel 1, first bin: box in feature units x 2..10, y 3..6; 3x11 → bins
         // 8/11 wide, 1 tall; centre (2 + 4/11, 3.5) → index (1.8636, 3.0).
-        let out = RoiAlign { out_h: 3, out_w: 11, spatial_scale: 1.0 / 16.0, sampling_ratio: 2 }.forward(f, &boxes);
-        let v: Vec<f32> = out.slice([1..2, 1..2, 0..1, 0..1]).into_data().try_to_vec().unwrap();
-        assert!((v[0] - (100.0 + 30.0 + (2.0 + 4.0 / 11.0 - 0.5))).abs() < 1e-3, "{v:?}");
+        let out = RoiAlign {
+            out_h: 3,
+            out_w: 11,
+            spatial_scale: 1.0 / 16.0,
+            sampling_ratio: 2,
+        }
+        .forward(f, &boxes);
+        let v: Vec<f32> = out
+            .slice([1..2, 1..2, 0..1, 0..1])
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        assert!(
+            (v[0] - (100.0 + 30.0 + (2.0 + 4.0 / 11.0 - 0.5))).abs() < 1e-3,
+            "{v:?}"
+        );
     }
 }

@@ -36,8 +36,12 @@ impl BalancedSampler {
     /// Samples positives (up to `fraction · batch`) and fills the rest with negatives; ignored
     /// boxes never enter.
     pub fn sample(&self, matches: &[Match], rng: &mut SplitMix64) -> Sampled {
-        let pos: Vec<usize> = (0..matches.len()).filter(|&i| matches!(matches[i], Match::Foreground(_))).collect();
-        let neg: Vec<usize> = (0..matches.len()).filter(|&i| matches[i] == Match::Background).collect();
+        let pos: Vec<usize> = (0..matches.len())
+            .filter(|&i| matches!(matches[i], Match::Foreground(_)))
+            .collect();
+        let neg: Vec<usize> = (0..matches.len())
+            .filter(|&i| matches[i] == Match::Background)
+            .collect();
         let max_pos = (self.batch_size_per_image as f64 * self.positive_fraction) as usize;
         let pos = pick(pos, max_pos, rng);
         let neg = pick(neg, self.batch_size_per_image - pos.len(), rng);
@@ -48,7 +52,10 @@ impl BalancedSampler {
                 _ => unreachable!("filtered to foreground"),
             })
             .collect();
-        Sampled { positives, negatives: neg }
+        Sampled {
+            positives,
+            negatives: neg,
+        }
     }
 }
 
@@ -63,18 +70,32 @@ mod tests {
             matches[i * 3] = Match::Foreground(i % 2);
         }
         matches[1] = Match::Ignore;
-        let s = BalancedSampler { batch_size_per_image: 256, positive_fraction: 0.5 };
+        let s = BalancedSampler {
+            batch_size_per_image: 256,
+            positive_fraction: 0.5,
+        };
         let out = s.sample(&matches, &mut SplitMix64::new(1));
         assert_eq!(out.positives.len(), 128);
         assert_eq!(out.negatives.len(), 128);
-        assert!(out.negatives.iter().all(|&i| matches[i] == Match::Background));
-        assert!(out.positives.iter().all(|&(i, g)| matches[i] == Match::Foreground(g)));
+        assert!(
+            out.negatives
+                .iter()
+                .all(|&i| matches[i] == Match::Background)
+        );
+        assert!(
+            out.positives
+                .iter()
+                .all(|&(i, g)| matches[i] == Match::Foreground(g))
+        );
         // Few positives: the negatives fill the batch.
         let mut few = vec![Match::Background; 1000];
         few[5] = Match::Foreground(0);
         let out = s.sample(&few, &mut SplitMix64::new(1));
         assert_eq!((out.positives.len(), out.negatives.len()), (1, 255));
         // Seeded.
-        assert_eq!(s.sample(&matches, &mut SplitMix64::new(9)), s.sample(&matches, &mut SplitMix64::new(9)));
+        assert_eq!(
+            s.sample(&matches, &mut SplitMix64::new(9)),
+            s.sample(&matches, &mut SplitMix64::new(9))
+        );
     }
 }

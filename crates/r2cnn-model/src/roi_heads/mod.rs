@@ -98,11 +98,18 @@ pub struct RoiHeads {
 impl RoiHeadsConfig {
     /// Builds the head over `in_channels` C4 channels at `stride` pixels per cell.
     pub fn init(&self, in_channels: usize, stride: usize, device: &Device) -> RoiHeads {
-        let c = if self.reduce_channels == 0 { in_channels } else { self.reduce_channels };
+        let c = if self.reduce_channels == 0 {
+            in_channels
+        } else {
+            self.reduce_channels
+        };
         let bins: usize = self.pooled_sizes.iter().map(|[h, w]| h * w).sum();
-        let reduce = (self.reduce_channels > 0).then(|| Conv2dConfig::new([in_channels, c], [1, 1]).init(device));
+        let reduce = (self.reduce_channels > 0)
+            .then(|| Conv2dConfig::new([in_channels, c], [1, 1]).init(device));
         let head = |cout: usize, std: f64| {
-            LinearConfig::new(self.hidden, cout).with_initializer(Initializer::Normal { mean: 0.0, std }).init(device)
+            LinearConfig::new(self.hidden, cout)
+                .with_initializer(Initializer::Normal { mean: 0.0, std })
+                .init(device)
         };
         RoiHeads {
             reduce,
@@ -143,7 +150,12 @@ impl RoiHeads {
                 .pooled_sizes
                 .iter()
                 .map(|&[ph, pw]| {
-                    let align = RoiAlign { out_h: ph, out_w: pw, spatial_scale: self.spatial_scale, sampling_ratio: self.sampling_ratio };
+                    let align = RoiAlign {
+                        out_h: ph,
+                        out_w: pw,
+                        spatial_scale: self.spatial_scale,
+                        sampling_ratio: self.sampling_ratio,
+                    };
                     align.forward(f.clone(), b).flatten::<2>(1, 3)
                 })
                 .collect();
@@ -152,6 +164,10 @@ impl RoiHeads {
         let x = Tensor::cat(per_image, 0);
         let x = relu(self.fc1.forward(x));
         let x = relu(self.fc2.forward(x));
-        RoiOutput { class_logits: self.cls_score.forward(x.clone()), hbox: self.hbox_pred.forward(x.clone()), rbox: self.rbox_pred.forward(x) }
+        RoiOutput {
+            class_logits: self.cls_score.forward(x.clone()),
+            hbox: self.hbox_pred.forward(x.clone()),
+            rbox: self.rbox_pred.forward(x),
+        }
     }
 }

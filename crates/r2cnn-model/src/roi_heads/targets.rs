@@ -34,12 +34,27 @@ pub fn roi_targets(
     let gt_boxes: Vec<AxisBox> = ground_truth.iter().map(GraspRect::bounding_box).collect();
     let mut candidates = proposals.to_vec();
     candidates.extend_from_slice(&gt_boxes);
-    let iou: Vec<Vec<f64>> = gt_boxes.iter().map(|g| candidates.iter().map(|c| c.iou(g)).collect()).collect();
-    let matcher = Matcher { fg_iou_thresh: config.fg_iou_thresh, bg_iou_thresh: config.bg_iou_thresh, allow_low_quality_matches: false };
+    let iou: Vec<Vec<f64>> = gt_boxes
+        .iter()
+        .map(|g| candidates.iter().map(|c| c.iou(g)).collect())
+        .collect();
+    let matcher = Matcher {
+        fg_iou_thresh: config.fg_iou_thresh,
+        bg_iou_thresh: config.bg_iou_thresh,
+        allow_low_quality_matches: false,
+    };
     let matches = matcher.assign(&iou, candidates.len());
-    let sampler = BalancedSampler { batch_size_per_image: config.batch_size_per_image, positive_fraction: config.positive_fraction };
+    let sampler = BalancedSampler {
+        batch_size_per_image: config.batch_size_per_image,
+        positive_fraction: config.positive_fraction,
+    };
     let sampled = sampler.sample(&matches, rng);
-    let mut t = RoiTargets { boxes: Vec::new(), labels: Vec::new(), hbox: Vec::new(), rbox: Vec::new() };
+    let mut t = RoiTargets {
+        boxes: Vec::new(),
+        labels: Vec::new(),
+        hbox: Vec::new(),
+        rbox: Vec::new(),
+    };
     for &(i, g) in &sampled.positives {
         let p = candidates[i];
         t.boxes.push(p);
@@ -62,9 +77,18 @@ mod tests {
     fn ground_truth_boxes_are_candidates_and_targets_decode_back() {
         let gt = [GraspRect::from_degrees(200.0, 200.0, 60.0, 20.0, 30.0).unwrap()];
         // Only background proposals: the ground-truth box itself becomes the positive.
-        let proposals = vec![AxisBox::new(0.0, 0.0, 50.0, 50.0), AxisBox::new(400.0, 400.0, 500.0, 500.0)];
+        let proposals = vec![
+            AxisBox::new(0.0, 0.0, 50.0, 50.0),
+            AxisBox::new(400.0, 400.0, 500.0, 500.0),
+        ];
         let coder = RotatedBoxCoder::default();
-        let t = roi_targets(&proposals, &gt, &RoiHeadsConfig::new(), &coder, &mut SplitMix64::new(3));
+        let t = roi_targets(
+            &proposals,
+            &gt,
+            &RoiHeadsConfig::new(),
+            &coder,
+            &mut SplitMix64::new(3),
+        );
         assert_eq!(t.labels, vec![1, 0, 0]);
         assert_eq!(t.boxes[0], gt[0].bounding_box());
         let back = coder.decode(&t.boxes[0], t.rbox[0]);

@@ -9,9 +9,10 @@
 
 mod targets;
 
+use burn::module::Param;
+use burn::nn::Initializer;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::Initializer;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use grasp_geom::AxisBox;
@@ -86,18 +87,26 @@ impl RpnHead {
     /// A head over `channels` input channels with `anchors` anchors per cell, initialised as
     /// torchvision does (normal, std 0.01, zero bias).
     pub fn new(channels: usize, anchors: usize, device: &Device) -> Self {
-        let init = Initializer::Normal { mean: 0.0, std: 0.01 };
+        let init = Initializer::Normal {
+            mean: 0.0,
+            std: 0.01,
+        };
         let conv = |cin, cout, k: usize| {
             Conv2dConfig::new([cin, cout], [k, k])
                 .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
                 .with_initializer(init.clone())
                 .init(device)
         };
-        let mut head = RpnHead { conv: conv(channels, channels, 3), cls_logits: conv(channels, anchors, 1), bbox_pred: conv(channels, anchors * 4, 1) };
+        let mut head = RpnHead {
+            conv: conv(channels, channels, 3),
+            cls_logits: conv(channels, anchors, 1),
+            bbox_pred: conv(channels, anchors * 4, 1),
+        };
         for c in [&mut head.conv, &mut head.cls_logits, &mut head.bbox_pred] {
-            if let Some(b) = c.bias.take() {
-                c.bias = Some(b.map(|t| t.zeros_like()));
-            }
+            // torchvision zeroes the biases; a fresh trainable parameter, not a mapped one
+            // (a mapped tensor would lose its gradient tracking).
+            let out_channels = c.weight.val().dims()[0];
+            c.bias = Some(Param::from_tensor(Tensor::zeros([out_channels], device)));
         }
         head
     }
@@ -110,11 +119,18 @@ impl RpnHead {
         let logits = self.cls_logits.forward(t.clone()); // [N, A, H, W]
         let a = logits.dims()[1];
         let objectness = logits.permute([0, 2, 3, 1]).reshape([n, h * w * a]);
-        let deltas = self.bbox_pred.forward(t) // [N, A·4, H, W]
+        let deltas = self
+            .bbox_pred
+            .forward(t) // [N, A·4, H, W]
             .reshape([n, a, 4, h, w])
             .permute([0, 3, 4, 1, 2])
             .reshape([n, h * w * a, 4]);
-        RpnOutput { objectness, deltas, height: h, width: w }
+        RpnOutput {
+            objectness,
+            deltas,
+            height: h,
+            width: w,
+        }
     }
 }
 
@@ -158,14 +174,26 @@ pub fn select_proposals(
     let mut boxes = Vec::with_capacity(order.len());
     let mut scores = Vec::with_capacity(order.len());
     for i in order {
-        let d = [deltas[4 * i], deltas[4 * i + 1], deltas[4 * i + 2], deltas[4 * i + 3]].map(f64::from);
+        let d = [
+            deltas[4 * i],
+            deltas[4 * i + 1],
+            deltas[4 * i + 2],
+            deltas[4 * i + 3],
+        ]
+        .map(f64::from);
         let b = AxisBoxCoder::RPN.decode(&anchors[i], d).clipped(w, h);
-        if b.width() >= config.min_size && b.height() >= config.min_size && objectness[i].is_finite() {
+        if b.width() >= config.min_size
+            && b.height() >= config.min_size
+            && objectness[i].is_finite()
+        {
             boxes.push(b);
             scores.push(objectness[i]);
         }
     }
-    nms_axis(&boxes, &scores, config.nms_thresh, post).into_iter().map(|k| (boxes[k], scores[k])).collect()
+    nms_axis(&boxes, &scores, config.nms_thresh, post)
+        .into_iter()
+        .map(|k| (boxes[k], scores[k]))
+        .collect()
 }
 
 #[cfg(test)]
@@ -176,7 +204,11 @@ mod tests {
     fn head_shapes_follow_anchor_order() {
         let device = Device::flex();
         let head = RpnHead::new(8, 12, &device);
-        let out = head.forward(Tensor::random([2, 8, 3, 5], burn::tensor::Distribution::Default, &device));
+        let out = head.forward(Tensor::random(
+            [2, 8, 3, 5],
+            burn::tensor::Distribution::Default,
+            &device,
+        ));
         assert_eq!(out.objectness.dims(), [2, 3 * 5 * 12]);
         assert_eq!(out.deltas.dims(), [2, 3 * 5 * 12, 4]);
     }
@@ -199,8 +231,14 @@ mod tests {
         assert_eq!(p[0].0, anchors[0]);
         let strict = RpnConfig::new().with_nms_thresh(0.5);
         let p = select_proposals(&anchors, &scores, &deltas, (100, 100), &strict, true);
-        assert_eq!(p.iter().map(|x| x.0).collect::<Vec<_>>(), vec![anchors[0], anchors[2]]);
+        assert_eq!(
+            p.iter().map(|x| x.0).collect::<Vec<_>>(),
+            vec![anchors[0], anchors[2]]
+        );
         let few = RpnConfig::new().with_post_nms_top_n_test(1);
-        assert_eq!(select_proposals(&anchors, &scores, &deltas, (100, 100), &few, false).len(), 1);
+        assert_eq!(
+            select_proposals(&anchors, &scores, &deltas, (100, 100), &few, false).len(),
+            1
+        );
     }
 }

@@ -22,21 +22,40 @@ pub struct RpnTargets {
 
 /// Matches anchors to ground-truth boxes (0.7 / 0.3, low-quality matches allowed) and samples
 /// 256 anchors with at most half positive.
-pub fn rpn_targets(anchors: &[AxisBox], gt_boxes: &[AxisBox], config: &RpnConfig, rng: &mut SplitMix64) -> RpnTargets {
-    let iou: Vec<Vec<f64>> = gt_boxes.iter().map(|g| anchors.iter().map(|a| a.iou(g)).collect()).collect();
+pub fn rpn_targets(
+    anchors: &[AxisBox],
+    gt_boxes: &[AxisBox],
+    config: &RpnConfig,
+    rng: &mut SplitMix64,
+) -> RpnTargets {
+    let iou: Vec<Vec<f64>> = gt_boxes
+        .iter()
+        .map(|g| anchors.iter().map(|a| a.iou(g)).collect())
+        .collect();
     let matcher = Matcher {
         fg_iou_thresh: config.fg_iou_thresh,
         bg_iou_thresh: config.bg_iou_thresh,
         allow_low_quality_matches: true,
     };
     let matches = matcher.assign(&iou, anchors.len());
-    let sampler = BalancedSampler { batch_size_per_image: config.batch_size_per_image, positive_fraction: config.positive_fraction };
-    let Sampled { positives, negatives } = sampler.sample(&matches, rng);
-    let mut t = RpnTargets { indices: Vec::new(), labels: Vec::new(), regression: Vec::new() };
+    let sampler = BalancedSampler {
+        batch_size_per_image: config.batch_size_per_image,
+        positive_fraction: config.positive_fraction,
+    };
+    let Sampled {
+        positives,
+        negatives,
+    } = sampler.sample(&matches, rng);
+    let mut t = RpnTargets {
+        indices: Vec::new(),
+        labels: Vec::new(),
+        regression: Vec::new(),
+    };
     for (k, &(a, g)) in positives.iter().enumerate() {
         t.indices.push(a);
         t.labels.push(1.0);
-        t.regression.push((k, AxisBoxCoder::RPN.encode(&anchors[a], &gt_boxes[g])));
+        t.regression
+            .push((k, AxisBoxCoder::RPN.encode(&anchors[a], &gt_boxes[g])));
     }
     for a in negatives {
         t.indices.push(a);
@@ -53,7 +72,10 @@ mod tests {
     #[test]
     fn every_ground_truth_gets_an_anchor() {
         let anchors = AnchorConfig::new().grid(32, 32);
-        let gts = [AxisBox::new(200.0, 220.0, 260.0, 250.0), AxisBox::new(100.0, 100.0, 120.0, 180.0)];
+        let gts = [
+            AxisBox::new(200.0, 220.0, 260.0, 250.0),
+            AxisBox::new(100.0, 100.0, 120.0, 180.0),
+        ];
         let t = rpn_targets(&anchors, &gts, &RpnConfig::new(), &mut SplitMix64::new(0));
         assert_eq!(t.indices.len(), 256);
         let pos = t.labels.iter().filter(|&&l| l == 1.0).count();
@@ -62,7 +84,10 @@ mod tests {
         for &(k, d) in &t.regression {
             let a = anchors[t.indices[k]];
             let b = AxisBoxCoder::RPN.decode(&a, d);
-            assert!(gts.iter().any(|g| (g.x1 - b.x1).abs() < 1e-6 && (g.y2 - b.y2).abs() < 1e-6));
+            assert!(
+                gts.iter()
+                    .any(|g| (g.x1 - b.x1).abs() < 1e-6 && (g.y2 - b.y2).abs() < 1e-6)
+            );
         }
     }
 }

@@ -1,0 +1,161 @@
+//! The whole detector: gradients reach exactly the trainable parameters, and a full
+//! forward/backward pass runs on a 512x512 Cornell image. (The pinned losses live in
+//! `golden_losses.rs`, alone in their binary: Burn's seeded initialiser is one global stream
+//! per device, which tests running in parallel would share.)
+
+use burn::module::{ModuleVisitor, Param};
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use cornell_data::augment::TestTransform;
+use cornell_data::{CornellDataset, ImageId, OpenOptions, cornell_sample_from_env};
+use grasp_geom::GraspRect;
+use grasp_geom::rng::SplitMix64;
+use r2cnn_model::input::images_to_tensor;
+use r2cnn_model::roi_heads::RoiHeadsConfig;
+use r2cnn_model::{R2cnn, R2cnnConfig, ResNetC4Config, ResNetDepth};
+
+/// Every float parameter's dotted path and the L1 norm of its gradient (None: no gradient).
+struct GradNorms<'a> {
+    grads: &'a burn::tensor::Gradients,
+    path: Vec<String>,
+    norms: Vec<(String, Option<f32>)>,
+}
+
+impl ModuleVisitor for GradNorms<'_> {
+    fn enter_module(&mut self, name: &str, _container: &str) {
+        self.path.push(name.to_string());
+    }
+    fn exit_module(&mut self, _name: &str, _container: &str) {
+        self.path.pop();
+    }
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let norm = param
+            .val()
+            .grad(self.grads)
+            .map(|g| g.abs().sum().into_scalar::<f32>());
+        self.norms.push((self.path.join("."), norm));
+    }
+}
+
+fn grad_norms(model: &R2cnn, grads: &burn::tensor::Gradients) -> Vec<(String, Option<f32>)> {
+    let mut v = GradNorms {
+        grads,
+        path: Vec::new(),
+        norms: Vec::new(),
+    };
+    model.visit(&mut v);
+    v.norms
+}
+
+fn small_config() -> R2cnnConfig {
+    R2cnnConfig::new()
+        .with_backbone(ResNetC4Config::new().with_depth(ResNetDepth::R18))
+        .with_roi_heads(
+            RoiHeadsConfig::new()
+                .with_reduce_channels(32)
+                .with_hidden(64),
+        )
+}
+
+fn grasps() -> Vec<GraspRect> {
+    vec![
+        GraspRect::from_degrees(60.0, 64.0, 50.0, 20.0, 30.0).unwrap(),
+        GraspRect::from_degrees(80.0, 70.0, 40.0, 16.0, -60.0).unwrap(),
+    ]
+}
+
+/// A deterministic 1x3x128x128 input: a smooth pattern, no RNG involved.
+fn pattern_input(device: &Device) -> Tensor<4> {
+    let mut v = Vec::with_capacity(3 * 128 * 128);
+    for c in 0..3 {
+        for y in 0..128 {
+            for x in 0..128 {
+                v.push(((x as f32 * 0.11 + c as f32).sin() * (y as f32 * 0.07).cos()) * 1.5);
+            }
+        }
+    }
+    Tensor::from_data(TensorData::new(v, [1, 3, 128, 128]), device)
+}
+
+#[test]
+fn gradients_reach_trainable_parameters_and_no_frozen_one() {
+    let device = Device::flex().autodiff();
+    device.seed(11);
+    let model = small_config().init(&device);
+    let losses = model.forward_train(pattern_input(&device), &[grasps()], &mut SplitMix64::new(0));
+    let grads = losses.total().backward();
+    let (mut trained, mut frozen) = (0, 0);
+    for (path, norm) in grad_norms(&model, &grads) {
+        // Frozen: the stem and layer1 (trainable_layers = 2) and every batch norm.
+        let is_frozen = path.starts_with("backbone.conv1")
+            || path.starts_with("backbone.bn1")
+            || path.starts_with("backbone.layer1")
+            || path.contains(".bn")
+            || path.contains("downsample.bn");
+        if is_frozen {
+            assert_eq!(
+                norm.unwrap_or(0.0),
+                0.0,
+                "frozen {path} received a gradient"
+            );
+            frozen += 1;
+        } else {
+            let norm = norm.unwrap_or_else(|| panic!("trainable {path} received no gradient"));
+            assert!(
+                norm > 0.0 && norm.is_finite(),
+                "trainable {path} gradient norm {norm}"
+            );
+            trained += 1;
+        }
+    }
+    // ResNet-18 C4: layer2 + layer3 convolutions (2 x (4 + 1)) = 10 conv weights train;
+    // RPN 3 convs x (weight, bias) = 6; RoI head: reduce (2) + 5 linears x 2 = 12.
+    assert_eq!(trained, 10 + 6 + 12, "trainable parameter count");
+    assert!(frozen > 40, "{frozen} frozen tensors");
+}
+
+fn cornell_image() -> (image::RgbImage, Vec<GraspRect>) {
+    let dir = cornell_sample_from_env().unwrap_or_else(|| {
+        eprintln!("using the embedded synthetic image instead");
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/cornell-synth")
+    });
+    let ds = CornellDataset::open(&dir, &OpenOptions::default()).unwrap();
+    let s = ds.get(ImageId(100)).unwrap();
+    let out = TestTransform::default()
+        .apply(&s.load_image().unwrap(), &s.positives, &s.negatives)
+        .unwrap();
+    (out.image, out.positives)
+}
+
+#[test]
+fn full_forward_backward_and_inference_on_a_512_cornell_image() {
+    let (img, gts) = cornell_image();
+    assert_eq!(img.dimensions(), (512, 512));
+    let device = Device::flex().autodiff();
+    device.seed(5);
+    let model = R2cnnConfig::new().init(&device); // ResNet-50, the paper's configuration
+    let x = images_to_tensor(&[&img], &device);
+    let losses = model.forward_train(x.clone(), &[gts], &mut SplitMix64::new(1));
+    for (name, v) in losses.values() {
+        assert!(v.is_finite() && v >= 0.0, "{name} = {v}");
+    }
+    let grads = losses.total().backward();
+    let g = model
+        .roi_heads
+        .rbox_pred
+        .weight
+        .val()
+        .grad(&grads)
+        .expect("rbox head gradient");
+    assert!(g.abs().sum().into_scalar::<f32>() > 0.0);
+
+    let eval = model.valid();
+    let dets = eval.forward_infer(images_to_tensor(&[&img], &Device::flex()));
+    assert!(dets.len() <= 100);
+    for w in dets.windows(2) {
+        assert!(w[0].score >= w[1].score);
+    }
+    for d in &dets {
+        assert!(d.score > 0.05 && d.score <= 1.0 && d.rect.w.is_finite() && d.rect.cx.is_finite());
+    }
+}
