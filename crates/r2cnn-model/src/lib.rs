@@ -15,6 +15,7 @@
 
 pub mod anchors;
 pub mod backbone;
+pub mod backend;
 pub mod box_coder;
 pub mod input;
 pub mod loss;
