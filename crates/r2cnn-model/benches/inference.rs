@@ -13,11 +13,16 @@ use burn::tensor::TensorData;
 use r2cnn_model::R2cnnConfig;
 
 fn main() {
-    let runs: usize = std::env::args().skip(1).find_map(|a| a.parse().ok()).unwrap_or(7);
+    let runs: usize = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(7);
     let device = Device::flex();
     device.seed(0);
     let model = R2cnnConfig::new().init(&device);
-    let v: Vec<f32> = (0..3 * 512 * 512).map(|i| ((i % 977) as f32 / 977.0 - 0.5) * 2.0).collect();
+    let v: Vec<f32> = (0..3 * 512 * 512)
+        .map(|i| ((i % 977) as f32 / 977.0 - 0.5) * 2.0)
+        .collect();
     let image = Tensor::<4>::from_data(TensorData::new(v, [1, 3, 512, 512]), &device);
     let threads = std::env::var("RAYON_NUM_THREADS")
         .ok()
@@ -41,6 +46,14 @@ fn main() {
     let _ = f.clone().slice([0..1, 0..1, 0..1, 0..1]).into_data();
     let backbone = t.elapsed().as_secs_f64();
     println!("R2CNN inference, 1x3x512x512, ResNet-50 C4, backend flex, {threads} threads");
-    println!("  median {:.3} s   min {:.3} s   max {:.3} s   ({runs} runs, 2 warm-up)", times[runs / 2], times[0], times[runs - 1]);
-    println!("  backbone alone: {backbone:.3} s ({:.0}% of the median)", 100.0 * backbone / times[runs / 2]);
+    println!(
+        "  median {:.3} s   min {:.3} s   max {:.3} s   ({runs} runs, 2 warm-up)",
+        times[runs / 2],
+        times[0],
+        times[runs - 1]
+    );
+    println!(
+        "  backbone alone: {backbone:.3} s ({:.0}% of the median)",
+        100.0 * backbone / times[runs / 2]
+    );
 }

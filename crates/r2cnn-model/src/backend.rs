@@ -54,6 +54,9 @@ mod tests {
         assert!(available().contains(&"flex"));
         assert!(device("flex", 0).is_ok());
         let e = device("abacus", 0).unwrap_err();
-        assert!(e.contains("unknown or not compiled-in device `abacus`") && e.contains("flex"), "{e}");
+        assert!(
+            e.contains("unknown or not compiled-in device `abacus`") && e.contains("flex"),
+            "{e}"
+        );
     }
 }

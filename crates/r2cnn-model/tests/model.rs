@@ -159,3 +159,39 @@ fn full_forward_backward_and_inference_on_a_512_cornell_image() {
         assert!(d.score > 0.05 && d.score <= 1.0 && d.rect.w.is_finite() && d.rect.cx.is_finite());
     }
 }
+
+#[test]
+fn inclined_nms_switch() {
+    let device = Device::flex();
+    let keep_all = |nms: bool| {
+        let mut cfg = small_config().with_inclined_nms(nms);
+        cfg.roi_heads.score_thresh = 0.0;
+        cfg
+    };
+    device.seed(3);
+    let with_nms = keep_all(true).init(&device);
+    // Same weights, NMS off: only the flag differs.
+    let mut without = with_nms.clone();
+    without.config.inclined_nms = false;
+    let a = with_nms.forward_infer(pattern_input(&device));
+    let b = without.forward_infer(pattern_input(&device));
+    assert!(
+        !b.is_empty() && a.len() <= b.len(),
+        "{} with NMS, {} without",
+        a.len(),
+        b.len()
+    );
+    // Without NMS the output is the sorted top-100; with it, no two kept grasps overlap above
+    // the threshold, and the best grasp is the same.
+    assert!(b.len() <= 100);
+    for w in b.windows(2) {
+        assert!(w[0].score >= w[1].score);
+    }
+    assert_eq!(a[0].rect, b[0].rect);
+    let t = with_nms.config.roi_heads.nms_thresh;
+    for (i, x) in a.iter().enumerate() {
+        for y in &a[i + 1..] {
+            assert!(grasp_geom::rotated_iou(&x.rect, &y.rect) <= t);
+        }
+    }
+}
