@@ -1,0 +1,211 @@
+//! Checkpoints: one file holding the model, the optimiser state, where the run stands and
+//! the resolved config, with a CRC-32 over everything, written atomically.
+//!
+//! Layout: `R2GCKPT1` (8 bytes) · header length (u64 LE) · header JSON · model (burnpack
+//! bytes, ParamIds included so the optimiser state lines up) · optimiser bytes. The header
+//! holds the byte lengths, the CRC-32 of the payload, the epoch and step to resume at and the
+//! config as TOML. Writing goes to `NAME.tmp`, is flushed to disk, then renamed over `NAME`:
+//! a crash leaves the previous checkpoint intact. Randomness needs no saved state: every draw
+//! is a pure function of (seed, epoch, step) (see `run`).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+const MAGIC: &[u8; 8] = b"R2GCKPT1";
+
+/// Where the run stands.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// Epoch to continue in (0-based).
+    pub epoch: usize,
+    /// Steps of that epoch already done.
+    pub step_in_epoch: usize,
+    /// Steps done in total.
+    pub global_step: usize,
+    /// Best validation accuracy so far (negative: none yet).
+    pub best_accuracy: f64,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Header {
+    progress: Progress,
+    config_toml: String,
+    model_len: u64,
+    optim_len: u64,
+    crc32: u32,
+}
+
+/// A checkpoint's contents.
+#[derive(Debug, Clone)]
+pub struct Checkpoint {
+    /// Where the run stands.
+    pub progress: Progress,
+    /// The resolved config the run was made with.
+    pub config_toml: String,
+    /// Model weights (burnpack).
+    pub model: Vec<u8>,
+    /// Optimiser state.
+    pub optim: Vec<u8>,
+}
+
+/// A checkpoint that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// Reading or writing failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Not a checkpoint, truncated, or its checksum does not match.
+    #[error("{}: corrupt checkpoint: {reason}", path.display())]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl Checkpoint {
+    fn crc(model: &[u8], optim: &[u8], config: &str) -> u32 {
+        let mut h = crc32fast::Hasher::new();
+        h.update(config.as_bytes());
+        h.update(model);
+        h.update(optim);
+        h.finalize()
+    }
+
+    /// Writes atomically: temp file, fsync, rename.
+    pub fn write(&self, path: &Path) -> Result<(), CheckpointError> {
+        let io = |source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let header = Header {
+            progress: self.progress.clone(),
+            config_toml: self.config_toml.clone(),
+            model_len: self.model.len() as u64,
+            optim_len: self.optim.len() as u64,
+            crc32: Self::crc(&self.model, &self.optim, &self.config_toml),
+        };
+        let header = serde_json::to_vec(&header).expect("header serialises");
+        let tmp = path.with_extension("ckpt.tmp");
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(MAGIC).map_err(io)?;
+        f.write_all(&(header.len() as u64).to_le_bytes())
+            .map_err(io)?;
+        f.write_all(&header).map_err(io)?;
+        f.write_all(&self.model).map_err(io)?;
+        f.write_all(&self.optim).map_err(io)?;
+        f.sync_all().map_err(io)?;
+        drop(f);
+        std::fs::rename(&tmp, path).map_err(io)?;
+        Ok(())
+    }
+
+    /// Reads and verifies a checkpoint.
+    pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let corrupt = |reason: String| CheckpointError::Corrupt {
+            path: path.to_path_buf(),
+            reason,
+        };
+        if bytes.len() < 16 || &bytes[..8] != MAGIC {
+            return Err(corrupt("not an r2grasp checkpoint (bad magic)".into()));
+        }
+        let hlen = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
+        let body = &bytes[16..];
+        if hlen > body.len() {
+            return Err(corrupt(format!(
+                "truncated: header of {hlen} bytes, file has {}",
+                body.len()
+            )));
+        }
+        let header: Header = serde_json::from_slice(&body[..hlen])
+            .map_err(|e| corrupt(format!("bad header: {e}")))?;
+        let rest = &body[hlen..];
+        let (m, o) = (header.model_len as usize, header.optim_len as usize);
+        if rest.len() != m + o {
+            return Err(corrupt(format!(
+                "truncated: expected {} payload bytes, found {}",
+                m + o,
+                rest.len()
+            )));
+        }
+        let (model, optim) = rest.split_at(m);
+        if Self::crc(model, optim, &header.config_toml) != header.crc32 {
+            return Err(corrupt("checksum mismatch".into()));
+        }
+        Ok(Checkpoint {
+            progress: header.progress,
+            config_toml: header.config_toml,
+            model: model.to_vec(),
+            optim: optim.to_vec(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Checkpoint {
+        Checkpoint {
+            progress: Progress {
+                epoch: 2,
+                step_in_epoch: 5,
+                global_step: 45,
+                best_accuracy: 0.5,
+            },
+            config_toml: "[run]\nseed = 1\n".into(),
+            model: (0..1000u32).map(|i| (i % 251) as u8).collect(),
+            optim: vec![7; 300],
+        }
+    }
+
+    #[test]
+    fn round_trip_and_corruption() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("last.ckpt");
+        sample().write(&p).unwrap();
+        assert!(!dir.path().join("last.ckpt.tmp").exists());
+        let back = Checkpoint::read(&p).unwrap();
+        assert_eq!(back.progress, sample().progress);
+        assert_eq!(back.model, sample().model);
+        // Truncated.
+        let bytes = std::fs::read(&p).unwrap();
+        std::fs::write(&p, &bytes[..bytes.len() - 10]).unwrap();
+        assert!(
+            Checkpoint::read(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("last.ckpt: corrupt checkpoint: truncated")
+        );
+        // One flipped byte in the weights.
+        let mut flipped = bytes.clone();
+        let n = flipped.len();
+        flipped[n - 400] ^= 1;
+        std::fs::write(&p, &flipped).unwrap();
+        assert!(
+            Checkpoint::read(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("checksum mismatch")
+        );
+        std::fs::write(&p, b"hello").unwrap();
+        assert!(
+            Checkpoint::read(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("bad magic")
+        );
+    }
+}

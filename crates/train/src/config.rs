@@ -1,0 +1,514 @@
+//! The training configuration: defaults in code (the paper's), TOML files and `--set` as
+//! STRICT partial overlays.
+//!
+//! The merge works on TOML trees: the defaults are serialised, each overlay key must exist
+//! in them (else an error naming the dotted key) and have the same type (integers are
+//! accepted where a float is expected), then the merged tree is deserialised. `--set
+//! a.b=VALUE` goes through the same merge, `VALUE` parsed as TOML (bare words as strings).
+
+use serde::{Deserialize, Serialize};
+use toml::Value;
+
+/// Data settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Dataset folder; empty = the embedded `data/cornell-synth`.
+    pub dataset: String,
+    /// `image` or `object`.
+    pub split: String,
+    /// Test fold, 1..=num_folds.
+    pub fold: usize,
+    /// Number of folds.
+    pub num_folds: usize,
+    /// Augmented copies per training image (paper: 25).
+    pub copies: usize,
+    /// Draw new augmentation parameters every epoch instead of fixed copies.
+    pub resample_each_epoch: bool,
+    /// Centre crop side.
+    pub crop: u32,
+    /// Training padding.
+    pub pad: u32,
+    /// Largest training translation.
+    pub max_shift: u32,
+    /// Random rotation in [0°, 360°).
+    pub rotate: bool,
+    /// Network input side.
+    pub out_size: u32,
+    /// Test-time padding (paper: 0).
+    pub test_pad: u32,
+    /// Use at most this many training images (0 = all): for smoke runs.
+    pub max_train_images: usize,
+    /// Use at most this many test images (0 = all).
+    pub max_test_images: usize,
+}
+
+/// Network settings (a curated part of `R2cnnConfig`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// `resnet18`, `resnet34`, `resnet50` or `resnet101`.
+    pub backbone: String,
+    /// Trainable C4 stages from the top (0..=4).
+    pub trainable_layers: usize,
+    /// torchvision ImageNet checkpoint (.pth/.safetensors); empty = random initialisation.
+    pub weights: String,
+    /// Anchor scales in units of 16 px.
+    pub anchor_scales: Vec<f64>,
+    /// Anchor aspect ratios h/w.
+    pub anchor_ratios: Vec<f64>,
+    /// Inclined NMS at inference.
+    pub inclined_nms: bool,
+    /// Channels after the 1x1 reduction in the RoI head.
+    pub reduce_channels: usize,
+    /// Width of the RoI head's fully connected layers.
+    pub hidden: usize,
+    /// RPN proposals kept after NMS in training.
+    pub rpn_post_nms_top_n_train: usize,
+    /// RPN proposals kept after NMS at inference.
+    pub rpn_post_nms_top_n_test: usize,
+    /// Anchors sampled per image.
+    pub rpn_batch_size_per_image: usize,
+    /// Proposals sampled per image.
+    pub roi_batch_size_per_image: usize,
+}
+
+/// Optimiser settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    /// Learning rate (paper: 0.001).
+    pub lr: f64,
+    /// SGD momentum (paper: 0.9).
+    pub momentum: f64,
+    /// Momentum dampening (PyTorch's default 0; Burn's default would be 0.1).
+    pub dampening: f64,
+    /// L2 weight decay (paper: 0.0005).
+    pub weight_decay: f64,
+    /// Epochs over the augmented training set (paper: 200).
+    pub epochs: usize,
+    /// Images per step.
+    pub batch_size: usize,
+    /// Epochs at which the learning rate is multiplied by `lr_gamma` (empty = constant).
+    pub lr_steps: Vec<usize>,
+    /// Step factor.
+    pub lr_gamma: f64,
+}
+
+/// Run settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Seed of splits, augmentation, sampling and initialisation.
+    pub seed: u64,
+    /// Log a line (and a metrics record) every N steps.
+    pub log_every: usize,
+    /// Validate every N epochs (0 = never).
+    pub validate_every: usize,
+    /// Write `last.ckpt` every N steps as well as at each epoch end (0 = epoch ends only).
+    pub checkpoint_every: usize,
+    /// Stop after this many steps in total (0 = no cap): for smoke runs.
+    pub max_steps: usize,
+    /// Compute device: flex, ndarray, tch, cuda, wgpu.
+    pub device: String,
+}
+
+/// Everything a run needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Data.
+    pub data: DataConfig,
+    /// Network.
+    pub model: ModelConfig,
+    /// Optimiser.
+    pub optim: OptimConfig,
+    /// Run.
+    pub run: RunConfig,
+}
+
+impl Default for TrainConfig {
+    /// The paper's setting: ResNet-50, anchors (4, 8, 16, 32), inclined NMS, SGD 0.001 /
+    /// 0.9 / 0.0005, 25x augmentation, 200 epochs.
+    fn default() -> Self {
+        TrainConfig {
+            data: DataConfig {
+                dataset: String::new(),
+                split: "image".into(),
+                fold: 1,
+                num_folds: 5,
+                copies: 25,
+                resample_each_epoch: false,
+                crop: 320,
+                pad: 50,
+                max_shift: 50,
+                rotate: true,
+                out_size: 512,
+                test_pad: 0,
+                max_train_images: 0,
+                max_test_images: 0,
+            },
+            model: ModelConfig {
+                backbone: "resnet50".into(),
+                trainable_layers: 2,
+                weights: String::new(),
+                anchor_scales: vec![4.0, 8.0, 16.0, 32.0],
+                anchor_ratios: vec![0.5, 1.0, 2.0],
+                inclined_nms: true,
+                reduce_channels: 256,
+                hidden: 1024,
+                rpn_post_nms_top_n_train: 2000,
+                rpn_post_nms_top_n_test: 300,
+                rpn_batch_size_per_image: 256,
+                roi_batch_size_per_image: 128,
+            },
+            optim: OptimConfig {
+                lr: 0.001,
+                momentum: 0.9,
+                dampening: 0.0,
+                weight_decay: 0.0005,
+                epochs: 200,
+                batch_size: 1,
+                lr_steps: Vec::new(),
+                lr_gamma: 0.1,
+            },
+            run: RunConfig {
+                seed: 0,
+                log_every: 20,
+                validate_every: 1,
+                checkpoint_every: 0,
+                max_steps: 0,
+                device: "flex".into(),
+            },
+        }
+    }
+}
+
+/// A config problem, naming the dotted key and where it came from.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The overlay names a key the configuration does not have.
+    #[error("{source_name}: unknown config key `{key}`")]
+    UnknownKey {
+        /// File or `--set`.
+        source_name: String,
+        /// Dotted key.
+        key: String,
+    },
+    /// The overlay gives a value of the wrong type.
+    #[error("{source_name}: config key `{key}` expects {expected}, got {found}")]
+    WrongType {
+        /// File or `--set`.
+        source_name: String,
+        /// Dotted key.
+        key: String,
+        /// Expected TOML type.
+        expected: String,
+        /// Found TOML type.
+        found: String,
+    },
+    /// The file is not valid TOML, or `--set` is not `key=value`.
+    #[error("{source_name}: {message}")]
+    Syntax {
+        /// File or `--set`.
+        source_name: String,
+        /// The parser's message (with line and column for files).
+        message: String,
+    },
+    /// A value is outside what the run can use.
+    #[error("config: {0}")]
+    Invalid(String),
+}
+
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::String(_) => "a string",
+        Value::Integer(_) => "an integer",
+        Value::Float(_) => "a float",
+        Value::Boolean(_) => "a boolean",
+        Value::Datetime(_) => "a datetime",
+        Value::Array(_) => "an array",
+        Value::Table(_) => "a table",
+    }
+}
+
+fn plural(v: &Value) -> &'static str {
+    match v {
+        Value::String(_) => "strings",
+        Value::Integer(_) => "integers",
+        Value::Float(_) => "numbers",
+        Value::Boolean(_) => "booleans",
+        Value::Datetime(_) => "datetimes",
+        Value::Array(_) => "arrays",
+        Value::Table(_) => "tables",
+    }
+}
+
+/// Merges `overlay` into `base` in place, strictly.
+fn merge(base: &mut Value, overlay: &Value, prefix: &str, source: &str) -> Result<(), ConfigError> {
+    let Value::Table(over) = overlay else {
+        unreachable!("called on tables")
+    };
+    let Value::Table(base_t) = base else {
+        unreachable!("called on tables")
+    };
+    for (k, v) in over {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        let Some(slot) = base_t.get_mut(k) else {
+            return Err(ConfigError::UnknownKey {
+                source_name: source.into(),
+                key,
+            });
+        };
+        match (&mut *slot, v) {
+            (Value::Table(_), Value::Table(_)) => merge(slot, v, &key, source)?,
+            (Value::Float(_), Value::Integer(i)) => *slot = Value::Float(*i as f64),
+            (Value::Array(a), Value::Array(b)) => {
+                // Element type from the default's first element, when there is one.
+                if let Some(first) = a.first() {
+                    for x in b {
+                        let ok = std::mem::discriminant(first) == std::mem::discriminant(x)
+                            || matches!((first, x), (Value::Float(_), Value::Integer(_)));
+                        if !ok {
+                            return Err(ConfigError::WrongType {
+                                source_name: source.into(),
+                                key,
+                                expected: format!("an array of {}", plural(first)),
+                                found: format!("an array holding {}", type_name(x)),
+                            });
+                        }
+                    }
+                }
+                let converted = b
+                    .iter()
+                    .map(|x| match (a.first(), x) {
+                        (Some(Value::Float(_)), Value::Integer(i)) => Value::Float(*i as f64),
+                        _ => x.clone(),
+                    })
+                    .collect();
+                *slot = Value::Array(converted);
+            }
+            (s, v) if std::mem::discriminant(s) == std::mem::discriminant(v) => *s = v.clone(),
+            (s, v) => {
+                return Err(ConfigError::WrongType {
+                    source_name: source.into(),
+                    key,
+                    expected: type_name(s).into(),
+                    found: type_name(v).into(),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+impl TrainConfig {
+    /// The defaults as a TOML tree.
+    fn tree(&self) -> Value {
+        Value::try_from(self).expect("the config serialises")
+    }
+
+    fn from_tree(tree: Value) -> Result<Self, ConfigError> {
+        tree.try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Invalid(e.to_string()))
+    }
+
+    /// Applies a TOML document as an overlay; `source` names it in errors.
+    pub fn overlay_toml(&self, text: &str, source: &str) -> Result<Self, ConfigError> {
+        let overlay: Value = toml::from_str::<toml::Table>(text)
+            .map(Value::Table)
+            .map_err(|e| ConfigError::Syntax {
+                source_name: source.into(),
+                message: e.to_string().trim_end().replace('\n', " "),
+            })?;
+        let mut tree = self.tree();
+        merge(&mut tree, &overlay, "", source)?;
+        Self::from_tree(tree)
+    }
+
+    /// Applies one `key=value` assignment (`value` is TOML; a bare word is a string).
+    pub fn set(&self, assignment: &str) -> Result<Self, ConfigError> {
+        let source = format!("--set {assignment}");
+        let Some((key, value)) = assignment.split_once('=') else {
+            return Err(ConfigError::Syntax {
+                source_name: source,
+                message: "expected key=value".into(),
+            });
+        };
+        let key = key.trim();
+        let value = value.trim();
+        let parsed: Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| Value::String(value.to_string()));
+        // Build {a = {b = value}} from "a.b".
+        let mut overlay = parsed;
+        for part in key.split('.').rev() {
+            if part.is_empty() {
+                return Err(ConfigError::Syntax {
+                    source_name: source,
+                    message: format!("bad key `{key}`"),
+                });
+            }
+            let mut t = toml::Table::new();
+            t.insert(part.to_string(), overlay);
+            overlay = Value::Table(t);
+        }
+        let mut tree = self.tree();
+        merge(&mut tree, &overlay, "", &source)?;
+        Self::from_tree(tree)
+    }
+
+    /// The resolved configuration as TOML (written into every run directory).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("the config serialises")
+    }
+
+    /// Checks values the types cannot.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |m: String| Err(ConfigError::Invalid(m));
+        if !["image", "object"].contains(&self.data.split.as_str()) {
+            return bad(format!(
+                "data.split is `{}`, expected `image` or `object`",
+                self.data.split
+            ));
+        }
+        if self.data.fold == 0 || self.data.fold > self.data.num_folds {
+            return bad(format!(
+                "data.fold {} is out of range: folds are numbered 1 to {}",
+                self.data.fold, self.data.num_folds
+            ));
+        }
+        if !["resnet18", "resnet34", "resnet50", "resnet101"]
+            .contains(&self.model.backbone.as_str())
+        {
+            return bad(format!(
+                "model.backbone is `{}`, expected resnet18, resnet34, resnet50 or resnet101",
+                self.model.backbone
+            ));
+        }
+        if self.model.trainable_layers > 4 {
+            return bad(format!(
+                "model.trainable_layers is {}, expected 0..=4",
+                self.model.trainable_layers
+            ));
+        }
+        if self.data.copies == 0 || self.optim.batch_size == 0 || self.optim.epochs == 0 {
+            return bad("data.copies, optim.batch_size and optim.epochs must be at least 1".into());
+        }
+        if !(self.optim.lr > 0.0 && self.optim.lr.is_finite()) {
+            return bad(format!("optim.lr must be positive, got {}", self.optim.lr));
+        }
+        if self.model.anchor_scales.is_empty() || self.model.anchor_ratios.is_empty() {
+            return bad("model.anchor_scales and model.anchor_ratios must not be empty".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_and_round_trip() {
+        let c = TrainConfig::default();
+        assert_eq!(
+            (
+                c.optim.lr,
+                c.optim.momentum,
+                c.optim.weight_decay,
+                c.optim.dampening
+            ),
+            (0.001, 0.9, 0.0005, 0.0)
+        );
+        assert_eq!(c.data.copies, 25);
+        assert_eq!(c.model.anchor_scales, vec![4.0, 8.0, 16.0, 32.0]);
+        assert!(c.model.inclined_nms);
+        let back = TrainConfig::default()
+            .overlay_toml(&c.to_toml(), "resolved.toml")
+            .unwrap();
+        assert_eq!(back, c);
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn partial_overlays_and_set() {
+        let c = TrainConfig::default()
+            .overlay_toml(
+                "[optim]\nepochs = 3\nlr = 1\n[model]\nanchor_scales = [8, 16, 32]\n",
+                "small.toml",
+            )
+            .unwrap();
+        assert_eq!(c.optim.epochs, 3);
+        assert_eq!(c.optim.lr, 1.0); // integer accepted for a float
+        assert_eq!(c.model.anchor_scales, vec![8.0, 16.0, 32.0]);
+        assert_eq!(c.optim.momentum, 0.9); // untouched keys keep their defaults
+        let c = c
+            .set("model.inclined_nms=false")
+            .unwrap()
+            .set("data.split = object")
+            .unwrap();
+        assert!(!c.model.inclined_nms);
+        assert_eq!(c.data.split, "object");
+    }
+
+    #[test]
+    fn strict_errors_name_the_dotted_key() {
+        let d = TrainConfig::default();
+        assert_eq!(
+            d.overlay_toml("[optim]\nlearning_rate = 0.1\n", "a.toml")
+                .unwrap_err()
+                .to_string(),
+            "a.toml: unknown config key `optim.learning_rate`"
+        );
+        assert_eq!(
+            d.overlay_toml("[optimizer]\nlr = 0.1\n", "a.toml")
+                .unwrap_err()
+                .to_string(),
+            "a.toml: unknown config key `optimizer`"
+        );
+        assert_eq!(
+            d.overlay_toml("[optim]\nepochs = \"many\"\n", "a.toml")
+                .unwrap_err()
+                .to_string(),
+            "a.toml: config key `optim.epochs` expects an integer, got a string"
+        );
+        assert_eq!(
+            d.set("model.inclined_nms=3").unwrap_err().to_string(),
+            "--set model.inclined_nms=3: config key `model.inclined_nms` expects a boolean, got an integer"
+        );
+        assert!(
+            d.overlay_toml("[optim\n", "b.toml")
+                .unwrap_err()
+                .to_string()
+                .starts_with("b.toml: ")
+        );
+        assert!(
+            d.set("novalue")
+                .unwrap_err()
+                .to_string()
+                .contains("expected key=value")
+        );
+        assert_eq!(
+            d.set("model.anchor_scales=[\"a\"]")
+                .unwrap_err()
+                .to_string(),
+            "--set model.anchor_scales=[\"a\"]: config key `model.anchor_scales` expects an array of numbers, got an array holding a string"
+        );
+        let e = d
+            .set("data.fold=6")
+            .unwrap()
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "config: data.fold 6 is out of range: folds are numbered 1 to 5"
+        );
+    }
+}

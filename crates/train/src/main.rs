@@ -1,0 +1,132 @@
+//! `train`: the user's entry point. `cargo run --release -p train -- --fold 3 --split object`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use train::config::TrainConfig;
+use train::run::{RunOptions, run};
+
+/// The small CPU setting, applied when neither --config nor --dataset is given.
+const CPU_SMALL: &str = include_str!("../../../configs/cpu-small.toml");
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "train",
+    version,
+    about = "Train R2CNN grasp detection on a Cornell fold"
+)]
+struct Cli {
+    /// Test fold, 1..=5 (the rest trains).
+    #[arg(long)]
+    fold: Option<usize>,
+    /// `image` or `object`.
+    #[arg(long)]
+    split: Option<String>,
+    /// TOML overlay over the paper's defaults (see configs/). Without --config and --dataset,
+    /// configs/cpu-small.toml on the embedded data.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// `key=value` overlays applied last, e.g. --set optim.epochs=10 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Cornell dataset folder (default: the embedded data/cornell-synth).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Run directory (default: runs/SPLIT-foldN-UNIXTIME).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in --out from its last checkpoint, with its own config.toml.
+    #[arg(long)]
+    resume: bool,
+    /// Compute device: flex (default), or ndarray, tch, cuda, wgpu when built with that feature.
+    #[arg(long)]
+    device: Option<String>,
+}
+
+fn resolve(cli: &Cli) -> Result<TrainConfig> {
+    let mut cfg = TrainConfig::default();
+    if cli.resume {
+        let dir = cli.out.as_ref().context("--resume needs --out RUN_DIR")?;
+        let path = dir.join("config.toml");
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        if cli.config.is_some()
+            || !cli.set.is_empty()
+            || cli.fold.is_some()
+            || cli.split.is_some()
+            || cli.dataset.is_some()
+        {
+            bail!(
+                "--resume continues with the run's own {}; drop the other config options",
+                path.display()
+            );
+        }
+        return Ok(cfg.overlay_toml(&text, &path.display().to_string())?);
+    }
+    match &cli.config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            cfg = cfg.overlay_toml(&text, &p.display().to_string())?;
+        }
+        None if cli.dataset.is_none() => {
+            cfg = cfg.overlay_toml(CPU_SMALL, "configs/cpu-small.toml")?
+        }
+        None => {}
+    }
+    if let Some(f) = cli.fold {
+        cfg.data.fold = f;
+    }
+    if let Some(s) = &cli.split {
+        cfg.data.split = s.clone();
+    }
+    if let Some(d) = &cli.dataset {
+        cfg.data.dataset = d.display().to_string();
+    }
+    if let Some(d) = &cli.device {
+        cfg.run.device = d.clone();
+    }
+    for s in &cli.set {
+        cfg = cfg.set(s)?;
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = resolve(&cli).and_then(|cfg| {
+        let out = cli.out.clone().unwrap_or_else(|| {
+            let secs = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs());
+            PathBuf::from(format!(
+                "runs/{}-fold{}-{secs}",
+                cfg.data.split, cfg.data.fold
+            ))
+        });
+        run(
+            &cfg,
+            &RunOptions {
+                out_dir: out,
+                resume: cli.resume,
+                quiet: false,
+            },
+        )
+    });
+    match result {
+        Ok(s) => {
+            if let Some(a) = s.best_accuracy {
+                println!("best validation accuracy {:.1}%", 100.0 * a);
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            let chain: Vec<String> = e.chain().map(ToString::to_string).collect();
+            eprintln!("error: {}", chain.join(": "));
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,410 @@
+//! The training run: epochs over the fold's augmented images, SGD, logging, validation with
+//! the rectangle metric, checkpoints, resume.
+//!
+//! Determinism: the epoch's order is a shuffle keyed by (seed, epoch), augmentation by
+//! (seed, epoch, image, copy) and the detector's anchor/proposal sampling by (seed, global
+//! step), so a resumed run draws exactly what the uninterrupted run would have, with no RNG
+//! state to save. Weights are initialised from the device RNG seeded with `run.seed`.
+
+use std::fs::OpenOptions as FsOpen;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::momentum::MomentumConfig;
+use burn::optim::{GradientsParams, SgdConfig};
+use burn::prelude::*;
+use burn::store::{BurnpackStore, ModuleSnapshot};
+use burn::tensor::Bytes;
+use cornell_data::augment::AugmentKey;
+use grasp_geom::RectangleMetric;
+use grasp_geom::rng::SplitMix64;
+use indicatif::{ProgressBar, ProgressStyle};
+use r2cnn_model::anchors::AnchorConfig;
+use r2cnn_model::backbone::weights::load_torchvision;
+use r2cnn_model::input::images_to_tensor;
+use r2cnn_model::roi_heads::RoiHeadsConfig;
+use r2cnn_model::rpn::RpnConfig;
+use r2cnn_model::{R2cnn, R2cnnConfig, ResNetC4Config, ResNetDepth, backend};
+use serde_json::json;
+
+use crate::checkpoint::{Checkpoint, Progress};
+use crate::config::TrainConfig;
+use crate::data::FoldData;
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The run directory (created).
+    pub out_dir: PathBuf,
+    /// Continue from `out_dir/last.ckpt`.
+    pub resume: bool,
+    /// No progress output at all (tests).
+    pub quiet: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunSummary {
+    /// The run directory.
+    pub run_dir: PathBuf,
+    /// Steps done in total (including before a resume).
+    pub global_step: usize,
+    /// Total loss of each step this process ran, in order.
+    pub losses: Vec<f64>,
+    /// Accuracy of each validation this process ran, `(epoch, accuracy)`.
+    pub validations: Vec<(usize, f64)>,
+    /// Best validation accuracy of the run.
+    pub best_accuracy: Option<f64>,
+}
+
+/// The network a config describes.
+pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
+    let m = &cfg.model;
+    let depth = match m.backbone.as_str() {
+        "resnet18" => ResNetDepth::R18,
+        "resnet34" => ResNetDepth::R34,
+        "resnet101" => ResNetDepth::R101,
+        _ => ResNetDepth::R50,
+    };
+    R2cnnConfig::new()
+        .with_backbone(
+            ResNetC4Config::new()
+                .with_depth(depth)
+                .with_trainable_layers(m.trainable_layers),
+        )
+        .with_anchors(
+            AnchorConfig::new()
+                .with_scales(m.anchor_scales.clone())
+                .with_ratios(m.anchor_ratios.clone()),
+        )
+        .with_rpn(
+            RpnConfig::new()
+                .with_post_nms_top_n_train(m.rpn_post_nms_top_n_train)
+                .with_pre_nms_top_n_train(m.rpn_post_nms_top_n_train.max(1))
+                .with_post_nms_top_n_test(m.rpn_post_nms_top_n_test)
+                .with_batch_size_per_image(m.rpn_batch_size_per_image),
+        )
+        .with_roi_heads(
+            RoiHeadsConfig::new()
+                .with_reduce_channels(m.reduce_channels)
+                .with_hidden(m.hidden)
+                .with_batch_size_per_image(m.roi_batch_size_per_image),
+        )
+        .with_inclined_nms(m.inclined_nms)
+}
+
+/// Learning rate at an epoch: `lr · γ^(number of lr_steps ≤ epoch)`.
+pub fn learning_rate(cfg: &TrainConfig, epoch: usize) -> f64 {
+    let k = cfg.optim.lr_steps.iter().filter(|&&s| s <= epoch).count();
+    cfg.optim.lr * cfg.optim.lr_gamma.powi(k as i32)
+}
+
+fn model_bytes(model: &R2cnn) -> Result<Vec<u8>> {
+    let mut store = BurnpackStore::from_bytes(None);
+    model
+        .save_into(&mut store)
+        .map_err(|e| anyhow::anyhow!("saving the model: {e}"))?;
+    Ok(store
+        .get_bytes()
+        .map_err(|e| anyhow::anyhow!("saving the model: {e}"))?
+        .to_vec())
+}
+
+/// Loads weights saved by a run into a model built from the same config.
+pub fn load_model_bytes(mut model: R2cnn, bytes: &[u8], what: &Path) -> Result<R2cnn> {
+    let mut store = BurnpackStore::from_bytes(Some(Bytes::from_bytes_vec(bytes.to_vec())));
+    let result = model
+        .load_from(&mut store)
+        .map_err(|e| anyhow::anyhow!("{}: loading weights: {e}", what.display()))?;
+    if !result.missing.is_empty() || !result.errors.is_empty() {
+        bail!(
+            "{}: the weights do not fit this model: {result}",
+            what.display()
+        );
+    }
+    model.backbone = model.backbone.apply_freezing();
+    Ok(model)
+}
+
+struct Metrics(std::fs::File);
+
+impl Metrics {
+    fn log(&mut self, v: serde_json::Value) -> Result<()> {
+        writeln!(self.0, "{v}")?;
+        self.0.flush()?;
+        Ok(())
+    }
+}
+
+/// Rectangle-metric accuracy of the top-1 grasp over the fold's test images, scored in
+/// original image pixels.
+pub fn validate(model: &R2cnn, data: &mut FoldData, device: &Device) -> Result<(usize, usize)> {
+    let eval = model.valid();
+    let metric = RectangleMetric::default();
+    let mut correct = 0;
+    let ids = data.test.clone();
+    for id in &ids {
+        let (item, original) = data.test_item(*id)?;
+        let dets = eval.forward_infer(images_to_tensor(&[&item.image], device));
+        if let Some(top) = dets.first() {
+            let back = top.rect.transformed(&item.transform.inverse());
+            correct += usize::from(metric.is_correct(&back, &original));
+        }
+    }
+    Ok((correct, ids.len()))
+}
+
+/// Runs (or resumes) training as configured.
+pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
+    cfg.validate()?;
+    let dir = &opts.out_dir;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("creating the run directory {}", dir.display()))?;
+    let last = dir.join("last.ckpt");
+    let best = dir.join("best.ckpt");
+    let resolved = cfg.to_toml();
+
+    let plain = backend::device(&cfg.run.device, 0).map_err(anyhow::Error::msg)?;
+    plain.seed(cfg.run.seed);
+    let device = plain.clone().autodiff();
+    let mut model = model_config(cfg).init(&device);
+    if !cfg.model.weights.is_empty() {
+        let (b, report) = load_torchvision(model.backbone, Path::new(&cfg.model.weights))?;
+        model.backbone = b;
+        if !opts.quiet {
+            println!(
+                "loaded {} backbone tensors from {}",
+                report.loaded, cfg.model.weights
+            );
+        }
+    }
+    let sgd = SgdConfig::new()
+        .with_momentum(Some(MomentumConfig {
+            momentum: cfg.optim.momentum,
+            dampening: cfg.optim.dampening,
+            nesterov: false,
+        }))
+        .with_weight_decay((cfg.optim.weight_decay > 0.0).then(|| WeightDecayConfig {
+            penalty: cfg.optim.weight_decay as f32,
+        }));
+    let mut optim = sgd.init();
+    let mut progress = Progress {
+        epoch: 0,
+        step_in_epoch: 0,
+        global_step: 0,
+        best_accuracy: -1.0,
+    };
+    if opts.resume {
+        let ck = Checkpoint::read(&last)?;
+        if ck.config_toml != resolved {
+            bail!(
+                "{}: was made with a different config; resume with the run's own config.toml",
+                last.display()
+            );
+        }
+        model = load_model_bytes(model, &ck.model, &last)?;
+        optim = optim
+            .from_bytes(Bytes::from_bytes_vec(ck.optim))
+            .map_err(|e| anyhow::anyhow!("{}: optimiser state: {e:?}", last.display()))?;
+        progress = ck.progress;
+        if !opts.quiet {
+            println!(
+                "resuming {} at epoch {} step {} (global step {})",
+                dir.display(),
+                progress.epoch + 1,
+                progress.step_in_epoch,
+                progress.global_step
+            );
+        }
+    } else {
+        std::fs::write(dir.join("config.toml"), &resolved)
+            .with_context(|| format!("writing {}/config.toml", dir.display()))?;
+    }
+    let mut metrics = Metrics(
+        FsOpen::new()
+            .create(true)
+            .append(true)
+            .open(dir.join("metrics.jsonl"))
+            .with_context(|| format!("opening {}/metrics.jsonl", dir.display()))?,
+    );
+    let mut data = FoldData::new(cfg)?;
+    if !opts.quiet {
+        for w in &data.warnings {
+            eprintln!("warning: {w}");
+        }
+        println!(
+            "run {}: fold {} ({}-wise), {} training images x {} copies, {} test images, {}",
+            dir.display(),
+            cfg.data.fold,
+            cfg.data.split,
+            data.train.len(),
+            cfg.data.copies,
+            data.test.len(),
+            cfg.model.backbone
+        );
+    }
+    let save = |model: &R2cnn,
+                optim: &burn::optim::ModuleOptimizer,
+                p: &Progress,
+                path: &Path|
+     -> Result<()> {
+        let optim_bytes = optim
+            .into_bytes()
+            .map_err(|e| anyhow::anyhow!("saving the optimiser: {e:?}"))?
+            .to_vec();
+        Checkpoint {
+            progress: p.clone(),
+            config_toml: resolved.clone(),
+            model: model_bytes(model)?,
+            optim: optim_bytes,
+        }
+        .write(path)
+        .map_err(anyhow::Error::from)
+    };
+
+    let seed = cfg.run.seed;
+    let batch = cfg.optim.batch_size;
+    let mut summary = RunSummary {
+        run_dir: dir.clone(),
+        global_step: progress.global_step,
+        losses: Vec::new(),
+        validations: Vec::new(),
+        best_accuracy: None,
+    };
+    let interactive = !opts.quiet && std::io::stdout().is_terminal();
+    'epochs: for epoch in progress.epoch..cfg.optim.epochs {
+        let mut keys: Vec<AugmentKey> = data.augment.epoch_keys(seed, epoch as u64, &data.train);
+        SplitMix64::from_key(&[seed, 0x0D0E, epoch as u64]).shuffle(&mut keys);
+        let steps = keys.len().div_ceil(batch);
+        let lr = learning_rate(cfg, epoch);
+        let bar = interactive.then(|| {
+            let b = ProgressBar::new(steps as u64);
+            b.set_style(
+                ProgressStyle::with_template(
+                    "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ETA {eta}",
+                )
+                .expect("template")
+                .progress_chars("=> "),
+            );
+            b.set_prefix(format!("{}/{}", epoch + 1, cfg.optim.epochs));
+            b.set_position(progress.step_in_epoch as u64);
+            b
+        });
+        let t_epoch = Instant::now();
+        let mut images_done = 0usize;
+        for step in progress.step_in_epoch..steps {
+            let mut images = Vec::new();
+            let mut targets = Vec::new();
+            for key in &keys[step * batch..((step + 1) * batch).min(keys.len())] {
+                let item = data.train_item(*key)?;
+                if !item.positives.is_empty() {
+                    images.push(item.image);
+                    targets.push(item.positives);
+                }
+            }
+            if !images.is_empty() {
+                let x = images_to_tensor(&images.iter().collect::<Vec<_>>(), &device);
+                let mut rng = SplitMix64::from_key(&[seed, 0xBA7C, progress.global_step as u64]);
+                let losses = model.forward_train(x, &targets, &mut rng);
+                let values = losses.values();
+                let total: f64 = values.iter().map(|(_, v)| v).sum();
+                if !total.is_finite() {
+                    let parts: Vec<String> =
+                        values.iter().map(|(k, v)| format!("{k}={v}")).collect();
+                    bail!(
+                        "non-finite loss at epoch {} step {} ({}); stopped without saving it — the last good checkpoint is {}",
+                        epoch + 1,
+                        step,
+                        parts.join(", "),
+                        if last.exists() {
+                            last.display().to_string()
+                        } else {
+                            "(none yet)".into()
+                        }
+                    );
+                }
+                let grads = GradientsParams::from_grads(losses.total().backward(), &model);
+                model = optim.step(lr, model, grads);
+                summary.losses.push(total);
+                images_done += images.len();
+                if progress.global_step % cfg.run.log_every.max(1) == 0 {
+                    let ips = images_done as f64 / t_epoch.elapsed().as_secs_f64();
+                    let mut rec = json!({"kind": "step", "epoch": epoch + 1, "step": step, "global_step": progress.global_step, "lr": lr, "loss": total, "images_per_s": ips});
+                    for (k, v) in &values {
+                        rec[*k] = json!(v);
+                    }
+                    metrics.log(rec)?;
+                    let msg = format!(
+                        "loss {total:.4} ({}) {ips:.2} img/s",
+                        values
+                            .iter()
+                            .map(|(k, v)| format!("{k} {v:.3}"))
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    );
+                    match &bar {
+                        Some(b) => b.set_message(msg),
+                        None if !opts.quiet => println!(
+                            "epoch {}/{} step {}/{} {msg}",
+                            epoch + 1,
+                            cfg.optim.epochs,
+                            step + 1,
+                            steps
+                        ),
+                        None => {}
+                    }
+                }
+            }
+            progress.global_step += 1;
+            progress.step_in_epoch = step + 1;
+            if let Some(b) = &bar {
+                b.set_position((step + 1) as u64);
+            }
+            let capped = cfg.run.max_steps > 0 && progress.global_step >= cfg.run.max_steps;
+            if capped
+                || (cfg.run.checkpoint_every > 0
+                    && progress.global_step % cfg.run.checkpoint_every == 0)
+            {
+                save(&model, &optim, &progress, &last)?;
+            }
+            if capped {
+                break 'epochs;
+            }
+        }
+        if let Some(b) = bar {
+            b.finish();
+        }
+        progress.epoch = epoch + 1;
+        progress.step_in_epoch = 0;
+        if cfg.run.validate_every > 0
+            && (epoch + 1) % cfg.run.validate_every == 0
+            && !data.test.is_empty()
+        {
+            let (correct, total) = validate(&model, &mut data, &plain)?;
+            let acc = correct as f64 / total as f64;
+            summary.validations.push((epoch + 1, acc));
+            metrics.log(json!({"kind": "val", "epoch": epoch + 1, "global_step": progress.global_step, "accuracy": acc, "correct": correct, "total": total}))?;
+            if !opts.quiet {
+                println!(
+                    "epoch {}: validation accuracy {:.1}% ({correct}/{total}), rectangle metric (30°, Jaccard > 0.25)",
+                    epoch + 1,
+                    100.0 * acc
+                );
+            }
+            if acc > progress.best_accuracy {
+                progress.best_accuracy = acc;
+                save(&model, &optim, &progress, &best)?;
+            }
+        }
+        save(&model, &optim, &progress, &last)?;
+    }
+    summary.global_step = progress.global_step;
+    summary.best_accuracy = (progress.best_accuracy >= 0.0).then_some(progress.best_accuracy);
+    if !opts.quiet {
+        println!("run directory: {}", dir.display());
+    }
+    Ok(summary)
+}
