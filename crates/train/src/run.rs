@@ -187,7 +187,7 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
             dampening: cfg.optim.dampening,
             nesterov: false,
         }))
-        .with_weight_decay((cfg.optim.weight_decay > 0.0).then(|| WeightDecayConfig {
+        .with_weight_decay((cfg.optim.weight_decay > 0.0).then_some(WeightDecayConfig {
             penalty: cfg.optim.weight_decay as f32,
         }));
     let mut optim = sgd.init();
@@ -296,6 +296,10 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
         let t_epoch = Instant::now();
         let mut images_done = 0usize;
         for step in progress.step_in_epoch..steps {
+            if cfg.run.max_steps > 0 && progress.global_step >= cfg.run.max_steps {
+                // A resumed run that had already reached its cap.
+                break 'epochs;
+            }
             let mut images = Vec::new();
             let mut targets = Vec::new();
             for key in &keys[step * batch..((step + 1) * batch).min(keys.len())] {

@@ -1,0 +1,85 @@
+//! The `train` binary: a smoke run from the command line and its one-line errors.
+
+use std::process::Command;
+
+fn train(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(args)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn smoke_run_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = out.to_str().unwrap();
+    let (ok, stdout, stderr) = train(&[
+        "--config",
+        "configs/ci-smoke.toml",
+        "--fold",
+        "2",
+        "--split",
+        "object",
+        "--set",
+        "run.max_steps=2",
+        "--out",
+        o,
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("fold 2 (object-wise)"), "{stdout}");
+    assert!(stdout.contains(&format!("run directory: {o}")), "{stdout}");
+    // Plain log lines (stdout is not a terminal here).
+    assert!(stdout.contains("epoch 1/2 step 1/4 loss"), "{stdout}");
+    assert!(out.join("last.ckpt").exists() && out.join("config.toml").exists());
+    // Resuming a run that already reached its step cap does no further step.
+    let (ok, stdout, stderr) = train(&["--resume", "--out", o]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("resuming") && !stdout.contains("step 3/4"), "{stdout}");
+    let c = train::checkpoint::Checkpoint::read(&out.join("last.ckpt")).unwrap();
+    assert_eq!(c.progress.global_step, 2);
+}
+
+#[test]
+fn config_errors_are_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[optim]\nlearnin_rate = 0.1\n").unwrap();
+    let (ok, _, err) = train(&["--config", bad.to_str().unwrap()]);
+    assert!(!ok);
+    assert_eq!(
+        err.trim_end(),
+        format!(
+            "error: {}: unknown config key `optim.learnin_rate`",
+            bad.display()
+        )
+    );
+    let (ok, _, err) = train(&["--fold", "6"]);
+    assert!(
+        !ok && err.contains("data.fold 6 is out of range: folds are numbered 1 to 5"),
+        "{err}"
+    );
+    let (ok, _, err) = train(&["--set", "optim.epochs=many"]);
+    assert!(
+        !ok && err.contains("`optim.epochs` expects an integer, got a string"),
+        "{err}"
+    );
+    let (ok, _, err) = train(&["--resume"]);
+    assert!(!ok && err.contains("--resume needs --out"), "{err}");
+    let (ok, _, err) = train(&[
+        "--device",
+        "abacus",
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("unknown or not compiled-in device `abacus`"),
+        "{err}"
+    );
+}

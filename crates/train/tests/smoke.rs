@@ -1,0 +1,162 @@
+//! CI smoke training on the embedded data (`configs/ci-smoke.toml`): the loss goes down,
+//! checkpoints load back, a resumed run ends with exactly the weights of an uninterrupted
+//! one, and the same seed gives the same first-step loss.
+
+use std::path::Path;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::prelude::*;
+use train::checkpoint::Checkpoint;
+use train::config::TrainConfig;
+use train::run::{RunOptions, load_model_bytes, model_config, run};
+
+fn smoke() -> TrainConfig {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/ci-smoke.toml"),
+    )
+    .unwrap();
+    TrainConfig::default()
+        .overlay_toml(&text, "ci-smoke.toml")
+        .unwrap()
+}
+
+fn opts(dir: &Path, resume: bool) -> RunOptions {
+    RunOptions {
+        out_dir: dir.to_path_buf(),
+        resume,
+        quiet: true,
+    }
+}
+
+struct Values(Vec<f32>);
+
+impl ModuleVisitor for Values {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.0.extend(
+            param
+                .val()
+                .into_data()
+                .convert::<f32>()
+                .try_to_vec::<f32>()
+                .unwrap(),
+        );
+    }
+}
+
+/// All weights of a checkpoint, in module order.
+fn weights(ckpt: &Path, cfg: &TrainConfig) -> Vec<f32> {
+    let c = Checkpoint::read(ckpt).unwrap();
+    let model = load_model_bytes(model_config(cfg).init(&Device::flex()), &c.model, ckpt).unwrap();
+    let mut v = Values(Vec::new());
+    model.visit(&mut v);
+    v.0
+}
+
+#[test]
+fn loss_goes_down_when_fitting_one_image() {
+    // One training image, one copy, eight epochs: the same picture eight times.
+    let cfg = smoke()
+        .set("data.max_train_images=1")
+        .unwrap()
+        .set("data.copies=1")
+        .unwrap()
+        .set("optim.epochs=8")
+        .unwrap()
+        .set("run.validate_every=0")
+        .unwrap()
+        .set("optim.lr=0.05")
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let s = run(&cfg, &opts(dir.path(), false)).unwrap();
+    assert_eq!(s.losses.len(), 8);
+    let first = (s.losses[0] + s.losses[1]) / 2.0;
+    let last = (s.losses[6] + s.losses[7]) / 2.0;
+    assert!(
+        last < 0.8 * first,
+        "loss {first:.4} -> {last:.4}: {:?}",
+        s.losses
+    );
+    // The run directory holds the resolved config, metrics and a checkpoint.
+    let resolved = std::fs::read_to_string(dir.path().join("config.toml")).unwrap();
+    assert_eq!(
+        TrainConfig::default()
+            .overlay_toml(&resolved, "config.toml")
+            .unwrap(),
+        cfg
+    );
+    let metrics = std::fs::read_to_string(dir.path().join("metrics.jsonl")).unwrap();
+    assert_eq!(
+        metrics
+            .lines()
+            .filter(|l| l.contains("\"kind\":\"step\""))
+            .count(),
+        8
+    );
+    let c = Checkpoint::read(&dir.path().join("last.ckpt")).unwrap();
+    assert_eq!((c.progress.epoch, c.progress.global_step), (8, 8));
+}
+
+#[test]
+fn resumed_run_matches_an_uninterrupted_one() {
+    let cfg = smoke();
+    let full = tempfile::tempdir().unwrap();
+    let a = run(&cfg, &opts(full.path(), false)).unwrap();
+    // 2 images x 2 copies x 2 epochs = 8 steps, validated after each epoch.
+    assert_eq!(a.global_step, 8);
+    assert_eq!(a.validations.len(), 2);
+    assert!(full.path().join("best.ckpt").exists());
+
+    // Same config, stopped after 3 steps (mid-epoch), then resumed to the end.
+    let part = tempfile::tempdir().unwrap();
+    let stopped = cfg.clone().set("run.max_steps=3").unwrap();
+    let b1 = run(&stopped, &opts(part.path(), false)).unwrap();
+    assert_eq!(b1.global_step, 3);
+    // Same seed, same first-step loss.
+    assert_eq!(b1.losses[0], a.losses[0]);
+    // Resuming needs the run's own config: the capped one differs, so write the full one back.
+    assert!(
+        run(&cfg, &opts(part.path(), true))
+            .unwrap_err()
+            .to_string()
+            .contains("different config")
+    );
+    let c = Checkpoint::read(&part.path().join("last.ckpt")).unwrap();
+    Checkpoint {
+        config_toml: cfg.to_toml(),
+        ..c
+    }
+    .write(&part.path().join("last.ckpt"))
+    .unwrap();
+    let b2 = run(&cfg, &opts(part.path(), true)).unwrap();
+    assert_eq!(b2.global_step, 8);
+    assert_eq!(b2.losses, a.losses[3..].to_vec(), "resumed losses differ");
+    let (wa, wb) = (
+        weights(&full.path().join("last.ckpt"), &cfg),
+        weights(&part.path().join("last.ckpt"), &cfg),
+    );
+    assert_eq!(wa.len(), wb.len());
+    let max_diff = wa
+        .iter()
+        .zip(&wb)
+        .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+    assert_eq!(max_diff, 0.0, "weights differ after resume");
+}
+
+#[test]
+fn corrupt_checkpoint_is_refused_on_resume() {
+    let cfg = smoke()
+        .set("run.max_steps=1")
+        .unwrap()
+        .set("run.validate_every=0")
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    run(&cfg, &opts(dir.path(), false)).unwrap();
+    let p = dir.path().join("last.ckpt");
+    let bytes = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+    let e = run(&cfg, &opts(dir.path(), true)).unwrap_err().to_string();
+    assert!(
+        e.contains("last.ckpt: corrupt checkpoint: truncated"),
+        "{e}"
+    );
+}
