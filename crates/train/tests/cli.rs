@@ -41,7 +41,10 @@ fn smoke_run_from_the_command_line() {
     // Resuming a run that already reached its step cap does no further step.
     let (ok, stdout, stderr) = train(&["--resume", "--out", o]);
     assert!(ok, "{stderr}");
-    assert!(stdout.contains("resuming") && !stdout.contains("step 3/4"), "{stdout}");
+    assert!(
+        stdout.contains("resuming") && !stdout.contains("step 3/4"),
+        "{stdout}"
+    );
     let c = train::checkpoint::Checkpoint::read(&out.join("last.ckpt")).unwrap();
     assert_eq!(c.progress.global_step, 2);
 }
