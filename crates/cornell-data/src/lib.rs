@@ -30,6 +30,23 @@ pub use error::{DataError, RectLineProblem, Result};
 pub use grasp_geom::rng;
 pub use id::ImageId;
 
+/// The embedded default dataset, relative to the workspace root.
+pub const EMBEDDED_DATASET: &str = "data/cornell-synth";
+
+/// Where the embedded dataset is: `data/cornell-synth` below the current folder when it
+/// exists (running from the workspace root, as the README does), else in the workspace this
+/// crate was built from.
+pub fn embedded_dataset_dir() -> std::path::PathBuf {
+    let local = std::path::PathBuf::from(EMBEDDED_DATASET);
+    if local.is_dir() {
+        local
+    } else {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(EMBEDDED_DATASET)
+    }
+}
+
 /// The real Cornell sample for tests: `$CORNELL_SAMPLE` (relative paths are taken from the
 /// workspace root), or `None` with a printed reason when it is unset, so the caller can skip.
 ///

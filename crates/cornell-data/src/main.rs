@@ -10,10 +10,7 @@ use cornell_data::draw::{NEGATIVE, POSITIVE, draw_grasp, grid};
 use cornell_data::split::{Folds, SplitConfig, SplitKind};
 use cornell_data::synth::{SynthConfig, write_dataset};
 use cornell_data::z_file::read_z_file;
-use cornell_data::{CornellDataset, ImageId, Layout, OpenOptions};
-
-/// The embedded default dataset, relative to the workspace root.
-const EMBEDDED: &str = "data/cornell-synth";
+use cornell_data::{CornellDataset, ImageId, Layout, OpenOptions, embedded_dataset_dir};
 
 #[derive(Parser)]
 #[command(
@@ -88,20 +85,8 @@ enum Command {
     },
 }
 
-fn embedded_dataset() -> PathBuf {
-    // From the workspace root (how the README runs it) or from anywhere via the crate path.
-    let local = PathBuf::from(EMBEDDED);
-    if local.is_dir() {
-        local
-    } else {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join(EMBEDDED)
-    }
-}
-
 fn open(dataset: Option<PathBuf>, z: Option<PathBuf>) -> Result<CornellDataset> {
-    let dir = dataset.unwrap_or_else(embedded_dataset);
+    let dir = dataset.unwrap_or_else(embedded_dataset_dir);
     if let Some(z) = &z {
         // Parse first so a bad z.txt is reported on its own.
         read_z_file(z)?;

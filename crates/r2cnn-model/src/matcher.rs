@@ -24,6 +24,16 @@ pub struct Matcher {
     pub allow_low_quality_matches: bool,
 }
 
+/// The ground truth that overlaps reference box `r` most, and that IoU; ties go to the lowest
+/// index.
+fn best_ground_truth(iou: &[Vec<f64>], r: usize) -> (usize, f64) {
+    iou.iter()
+        .enumerate()
+        .fold((0, f64::NEG_INFINITY), |acc, (g, row)| {
+            if row[r] > acc.1 { (g, row[r]) } else { acc }
+        })
+}
+
 impl Matcher {
     /// Matches every reference box. `iou[g][r]` is the IoU of ground truth `g` and reference
     /// box `r`. With no ground truth, everything is background.
@@ -33,13 +43,7 @@ impl Matcher {
             return out;
         }
         for (r, slot) in out.iter_mut().enumerate() {
-            // Best ground truth for this box; ties go to the lowest index.
-            let (g, best) = iou
-                .iter()
-                .enumerate()
-                .fold((0, f64::NEG_INFINITY), |acc, (g, row)| {
-                    if row[r] > acc.1 { (g, row[r]) } else { acc }
-                });
+            let (g, best) = best_ground_truth(iou, r);
             *slot = if best >= self.fg_iou_thresh {
                 Match::Foreground(g)
             } else if best < self.bg_iou_thresh {
@@ -57,13 +61,7 @@ impl Matcher {
                 for (r, &v) in row.iter().enumerate() {
                     if v == best {
                         // torchvision keeps the box's own best ground truth here.
-                        let (g, _) =
-                            iou.iter()
-                                .enumerate()
-                                .fold((0, f64::NEG_INFINITY), |acc, (g, row)| {
-                                    if row[r] > acc.1 { (g, row[r]) } else { acc }
-                                });
-                        out[r] = Match::Foreground(g);
+                        out[r] = Match::Foreground(best_ground_truth(iou, r).0);
                     }
                 }
             }

@@ -2,42 +2,11 @@
 //! components. This file holds ONE test on purpose: `device.seed` seeds a per-device global
 //! stream that parallel tests in the same binary would consume in a racy order.
 
+mod common;
+
 use burn::prelude::*;
-use burn::tensor::TensorData;
-use grasp_geom::GraspRect;
+use common::{grasps, pattern_input, small_config};
 use grasp_geom::rng::SplitMix64;
-use r2cnn_model::roi_heads::RoiHeadsConfig;
-use r2cnn_model::{R2cnnConfig, ResNetC4Config, ResNetDepth};
-
-fn small_config() -> R2cnnConfig {
-    R2cnnConfig::new()
-        .with_backbone(ResNetC4Config::new().with_depth(ResNetDepth::R18))
-        .with_roi_heads(
-            RoiHeadsConfig::new()
-                .with_reduce_channels(32)
-                .with_hidden(64),
-        )
-}
-
-fn grasps() -> Vec<GraspRect> {
-    vec![
-        GraspRect::from_degrees(60.0, 64.0, 50.0, 20.0, 30.0).unwrap(),
-        GraspRect::from_degrees(80.0, 70.0, 40.0, 16.0, -60.0).unwrap(),
-    ]
-}
-
-/// A deterministic 1x3x128x128 input: a smooth pattern, no RNG involved.
-fn pattern_input(device: &Device) -> Tensor<4> {
-    let mut v = Vec::with_capacity(3 * 128 * 128);
-    for c in 0..3 {
-        for y in 0..128 {
-            for x in 0..128 {
-                v.push(((x as f32 * 0.11 + c as f32).sin() * (y as f32 * 0.07).cos()) * 1.5);
-            }
-        }
-    }
-    Tensor::from_data(TensorData::new(v, [1, 3, 128, 128]), device)
-}
 
 #[test]
 fn losses_of_a_seeded_tiny_input_are_pinned() {

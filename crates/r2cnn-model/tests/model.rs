@@ -3,16 +3,17 @@
 //! `golden_losses.rs`, alone in their binary: Burn's seeded initialiser is one global stream
 //! per device, which tests running in parallel would share.)
 
+mod common;
+
 use burn::module::{ModuleVisitor, Param};
 use burn::prelude::*;
-use burn::tensor::TensorData;
+use common::{grasps, pattern_input, small_config};
 use cornell_data::augment::TestTransform;
 use cornell_data::{CornellDataset, ImageId, OpenOptions, cornell_sample_from_env};
 use grasp_geom::GraspRect;
 use grasp_geom::rng::SplitMix64;
 use r2cnn_model::input::images_to_tensor;
-use r2cnn_model::roi_heads::RoiHeadsConfig;
-use r2cnn_model::{R2cnn, R2cnnConfig, ResNetC4Config, ResNetDepth};
+use r2cnn_model::{R2cnn, R2cnnConfig};
 
 /// Every float parameter's dotted path and the L1 norm of its gradient (None: no gradient).
 struct GradNorms<'a> {
@@ -45,36 +46,6 @@ fn grad_norms(model: &R2cnn, grads: &burn::tensor::Gradients) -> Vec<(String, Op
     };
     model.visit(&mut v);
     v.norms
-}
-
-fn small_config() -> R2cnnConfig {
-    R2cnnConfig::new()
-        .with_backbone(ResNetC4Config::new().with_depth(ResNetDepth::R18))
-        .with_roi_heads(
-            RoiHeadsConfig::new()
-                .with_reduce_channels(32)
-                .with_hidden(64),
-        )
-}
-
-fn grasps() -> Vec<GraspRect> {
-    vec![
-        GraspRect::from_degrees(60.0, 64.0, 50.0, 20.0, 30.0).unwrap(),
-        GraspRect::from_degrees(80.0, 70.0, 40.0, 16.0, -60.0).unwrap(),
-    ]
-}
-
-/// A deterministic 1x3x128x128 input: a smooth pattern, no RNG involved.
-fn pattern_input(device: &Device) -> Tensor<4> {
-    let mut v = Vec::with_capacity(3 * 128 * 128);
-    for c in 0..3 {
-        for y in 0..128 {
-            for x in 0..128 {
-                v.push(((x as f32 * 0.11 + c as f32).sin() * (y as f32 * 0.07).cos()) * 1.5);
-            }
-        }
-    }
-    Tensor::from_data(TensorData::new(v, [1, 3, 128, 128]), device)
 }
 
 #[test]

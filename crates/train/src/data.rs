@@ -2,32 +2,22 @@
 //! centre crop. Decoded images are cached in memory (Cornell is 885 images of 0.9 MB).
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use cornell_data::augment::{AugmentKey, Augmented, TestTransform, TrainAugment};
 use cornell_data::split::{Folds, SplitConfig};
-use cornell_data::{CornellDataset, GraspSample, ImageId, OpenOptions};
+use cornell_data::{CornellDataset, GraspSample, ImageId, OpenOptions, embedded_dataset_dir};
 use image::RgbImage;
 
 use crate::config::TrainConfig;
 
-/// The embedded default dataset, relative to the workspace root.
-pub const EMBEDDED: &str = "data/cornell-synth";
-
-/// Resolves `data.dataset` ("" = the embedded set, found from the current folder or the
-/// workspace this binary was built in).
+/// Resolves `data.dataset` ("" = the embedded `data/cornell-synth`).
 pub fn dataset_dir(configured: &str) -> PathBuf {
-    if !configured.is_empty() {
-        return PathBuf::from(configured);
-    }
-    let local = PathBuf::from(EMBEDDED);
-    if local.is_dir() {
-        local
+    if configured.is_empty() {
+        embedded_dataset_dir()
     } else {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join(EMBEDDED)
+        PathBuf::from(configured)
     }
 }
 
