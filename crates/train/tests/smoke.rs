@@ -160,3 +160,28 @@ fn corrupt_checkpoint_is_refused_on_resume() {
         "{e}"
     );
 }
+
+#[test]
+fn non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
+    // An absurd learning rate blows the weights up within a few steps.
+    let cfg = smoke()
+        .set("optim.lr=1e12")
+        .unwrap()
+        .set("run.checkpoint_every=1")
+        .unwrap()
+        .set("run.validate_every=0")
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let e = run(&cfg, &opts(dir.path(), false)).unwrap_err().to_string();
+    assert!(e.contains("non-finite loss at epoch"), "{e}");
+    assert!(e.contains("the last good checkpoint is"), "{e}");
+    // The checkpoint holds the state before the failing step, which was never applied.
+    let c = Checkpoint::read(&dir.path().join("last.ckpt")).unwrap();
+    assert!(c.progress.global_step >= 1);
+    // Its weights are finite.
+    assert!(
+        weights(&dir.path().join("last.ckpt"), &cfg)
+            .iter()
+            .all(|v| v.is_finite())
+    );
+}
