@@ -95,31 +95,36 @@ impl FoldData {
         Ok(self.dataset.get(id)?)
     }
 
-    fn image(&mut self, id: ImageId) -> Result<&RgbImage> {
-        if !self.cache.contains_key(&id) {
-            let img = self
-                .dataset
-                .get(id)?
-                .load_image()
-                .with_context(|| format!("loading {id}"))?;
-            self.cache.insert(id, img);
-        }
-        Ok(&self.cache[&id])
-    }
-
     /// One augmented training copy.
     pub fn train_item(&mut self, key: AugmentKey) -> Result<Augmented> {
-        let s = self.dataset.get(key.image)?.clone();
-        let aug = self.augment;
-        let img = self.image(key.image)?;
-        Ok(aug.apply(key, img, &s.positives, &s.negatives)?)
+        let s = self.dataset.get(key.image)?;
+        let img = cached_image(&mut self.cache, s)?;
+        Ok(self.augment.apply(key, img, &s.positives, &s.negatives)?)
     }
 
     /// One test image, centre-cropped, with its original positives.
     pub fn test_item(&mut self, id: ImageId) -> Result<(Augmented, Vec<grasp_geom::GraspRect>)> {
-        let s = self.dataset.get(id)?.clone();
-        let t = self.test_transform;
-        let img = self.image(id)?;
-        Ok((t.apply(img, &s.positives, &s.negatives)?, s.positives))
+        let s = self.dataset.get(id)?;
+        let img = cached_image(&mut self.cache, s)?;
+        Ok((
+            self.test_transform.apply(img, &s.positives, &s.negatives)?,
+            s.positives.clone(),
+        ))
     }
+}
+
+/// The decoded image of a sample, decoding it on first use. A free function over the cache
+/// alone, so callers can hold the sample (borrowed from the dataset) at the same time.
+fn cached_image<'a>(
+    cache: &'a mut HashMap<ImageId, RgbImage>,
+    sample: &GraspSample,
+) -> Result<&'a RgbImage> {
+    Ok(match cache.entry(sample.id) {
+        std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+        std::collections::hash_map::Entry::Vacant(e) => e.insert(
+            sample
+                .load_image()
+                .with_context(|| format!("loading {}", sample.id))?,
+        ),
+    })
 }
