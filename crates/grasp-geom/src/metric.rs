@@ -8,6 +8,9 @@ pub enum ThresholdMode {
     Strict,
     /// `angle <= max` and `jaccard >= min`: a variant some re-implementations use.
     Inclusive,
+    /// `angle <= max` and `jaccard > min`: ggcnn / GR-ConvNet (their IoU is zeroed only when
+    /// the angle difference EXCEEDS the threshold).
+    InclusiveAngle,
 }
 
 /// The rectangle metric (Jiang 2011, Redmon 2015; section 4.4 of the paper): a predicted grasp
@@ -56,6 +59,9 @@ impl RectangleMetric {
             }
             ThresholdMode::Inclusive => {
                 angle_diff_deg <= self.max_angle_diff_deg && jaccard >= self.min_jaccard
+            }
+            ThresholdMode::InclusiveAngle => {
+                angle_diff_deg <= self.max_angle_diff_deg && jaccard > self.min_jaccard
             }
         }
     }
@@ -132,6 +138,12 @@ mod tests {
         };
         assert!(inclusive.passes(0.5, 30.0));
         assert!(inclusive.passes(0.25, 10.0));
+        let ggcnn = RectangleMetric {
+            mode: ThresholdMode::InclusiveAngle,
+            ..m
+        };
+        assert!(ggcnn.passes(0.5, 30.0));
+        assert!(!ggcnn.passes(0.25, 10.0));
     }
 
     #[test]
