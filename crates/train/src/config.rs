@@ -111,6 +111,9 @@ pub struct RunConfig {
     pub max_steps: usize,
     /// Compute device: flex, ndarray, tch, cuda, wgpu.
     pub device: String,
+    /// Device indices for data-parallel training (`[0, 1]` = two GPUs; the batch is split
+    /// across them). One entry = single-device training.
+    pub devices: Vec<usize>,
 }
 
 /// Everything a run needs.
@@ -179,6 +182,7 @@ impl Default for TrainConfig {
                 checkpoint_every: 0,
                 max_steps: 0,
                 device: "flex".into(),
+                devices: vec![0],
             },
         }
     }
@@ -405,6 +409,12 @@ impl TrainConfig {
         }
         if self.model.anchor_scales.is_empty() || self.model.anchor_ratios.is_empty() {
             return bad("model.anchor_scales and model.anchor_ratios must not be empty".into());
+        }
+        let d = &self.run.devices;
+        if d.is_empty() || (1..d.len()).any(|i| d[..i].contains(&d[i])) {
+            return bad(format!(
+                "run.devices must list distinct device indices, got {d:?}"
+            ));
         }
         Ok(())
     }

@@ -102,14 +102,11 @@ impl FoldData {
         Ok(self.augment.apply(key, img, &s.positives, &s.negatives)?)
     }
 
-    /// One test image, centre-cropped, with its original positives.
-    pub fn test_item(&mut self, id: ImageId) -> Result<(Augmented, Vec<grasp_geom::GraspRect>)> {
+    /// One test image as it is on disk, with its positives (original pixels).
+    pub fn test_image(&mut self, id: ImageId) -> Result<(&RgbImage, &[grasp_geom::GraspRect])> {
         let s = self.dataset.get(id)?;
         let img = cached_image(&mut self.cache, s)?;
-        Ok((
-            self.test_transform.apply(img, &s.positives, &s.negatives)?,
-            s.positives.clone(),
-        ))
+        Ok((img, &s.positives))
     }
 }
 

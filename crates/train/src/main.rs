@@ -43,6 +43,10 @@ struct Cli {
     /// Compute device: flex (default), or ndarray, tch, cuda, wgpu when built with that feature.
     #[arg(long)]
     device: Option<String>,
+    /// Data-parallel training over these device indices, e.g. --devices 0,1 with --device
+    /// cuda: the batch (optim.batch_size) is split across them.
+    #[arg(long, value_delimiter = ',')]
+    devices: Option<Vec<usize>>,
 }
 
 fn resolve(cli: &Cli) -> Result<TrainConfig> {
@@ -57,6 +61,8 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
             || cli.fold.is_some()
             || cli.split.is_some()
             || cli.dataset.is_some()
+            || cli.device.is_some()
+            || cli.devices.is_some()
         {
             bail!(
                 "--resume continues with the run's own {}; drop the other config options",
@@ -87,6 +93,9 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
     }
     if let Some(d) = &cli.device {
         cfg.run.device = d.clone();
+    }
+    if let Some(d) = &cli.devices {
+        cfg.run.devices = d.clone();
     }
     for s in &cli.set {
         cfg = cfg.set(s)?;

@@ -33,6 +33,8 @@ use serde_json::json;
 use crate::checkpoint::{Checkpoint, Progress};
 use crate::config::TrainConfig;
 use crate::data::FoldData;
+use crate::parallel::{shard_ranges, sharded_gradients};
+use crate::predict::predict_image;
 
 /// How to run.
 #[derive(Debug, Clone)]
@@ -139,19 +141,77 @@ impl Metrics {
     }
 }
 
+fn check_finite(values: &[(&str, f64)], epoch: usize, step: usize, last: &Path) -> Result<()> {
+    let total: f64 = values.iter().map(|(_, v)| v).sum();
+    if total.is_finite() {
+        return Ok(());
+    }
+    let parts: Vec<String> = values.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    bail!(
+        "non-finite loss at epoch {} step {} ({}); stopped without saving it — the last good checkpoint is {}",
+        epoch + 1,
+        step,
+        parts.join(", "),
+        if last.exists() {
+            last.display().to_string()
+        } else {
+            "(none yet)".into()
+        }
+    )
+}
+
+/// One data-parallel step's losses and summed gradients: the batch split over `devices`
+/// (see [`crate::parallel`]); shard `k` draws its anchor/proposal samples from the step's
+/// key extended with `k`. The reported losses are the shard losses weighted by shard size.
+#[allow(clippy::too_many_arguments)]
+fn data_parallel_losses(
+    model: &R2cnn,
+    devices: &[Device],
+    images: &[image::RgbImage],
+    targets: &[Vec<grasp_geom::GraspRect>],
+    key: [u64; 3],
+    epoch: usize,
+    step: usize,
+    last: &Path,
+) -> Result<(Vec<(&'static str, f64)>, GradientsParams)> {
+    let n = images.len();
+    let shards = shard_ranges(n, devices.len());
+    let (grads, parts) = sharded_gradients(model, devices, shards, |replica, (a, b), dev| {
+        let w = (b - a) as f64 / n as f64;
+        let x = images_to_tensor(&images[a..b].iter().collect::<Vec<_>>(), dev);
+        let mut rng = SplitMix64::from_key(&[key[0], key[1], key[2], a as u64]);
+        let losses = replica.forward_train(x, &targets[a..b], &mut rng);
+        let values: Vec<(&'static str, f64)> = losses
+            .values()
+            .into_iter()
+            .map(|(k, v)| (k, v * w))
+            .collect();
+        (losses.total() * w, values)
+    });
+    let mut values = parts[0].clone();
+    for p in &parts[1..] {
+        for (acc, (_, v)) in values.iter_mut().zip(p) {
+            acc.1 += v;
+        }
+    }
+    check_finite(&values, epoch, step, last)?;
+    Ok((values, grads))
+}
+
 /// Rectangle-metric accuracy of the top-1 grasp over the fold's test images, scored in
-/// original image pixels.
+/// original image pixels (the paper's protocol: exact polygons, < 30°, Jaccard > 0.25) with
+/// [`grasp_geom::RectangleMetric`], the scorer the eval crate uses.
 pub fn validate(model: &R2cnn, data: &mut FoldData, device: &Device) -> Result<(usize, usize)> {
     let eval = model.valid();
     let metric = RectangleMetric::default();
     let mut correct = 0;
     let ids = data.test.clone();
+    let transform = data.test_transform;
     for id in &ids {
-        let (item, original) = data.test_item(*id)?;
-        let dets = eval.forward_infer(images_to_tensor(&[&item.image], device));
+        let (image, positives) = data.test_image(*id)?;
+        let dets = predict_image(&eval, &transform, image, device)?;
         if let Some(top) = dets.first() {
-            let back = top.rect.transformed(&item.transform.inverse());
-            correct += usize::from(metric.is_correct(&back, &original));
+            correct += usize::from(metric.is_correct(&top.rect, positives));
         }
     }
     Ok((correct, ids.len()))
@@ -167,9 +227,16 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
     let best = dir.join("best.ckpt");
     let resolved = cfg.to_toml();
 
-    let plain = backend::device(&cfg.run.device, 0).map_err(anyhow::Error::msg)?;
+    let devices: Vec<Device> = cfg
+        .run
+        .devices
+        .iter()
+        .map(|&i| backend::device(&cfg.run.device, i).map(|d| d.autodiff()))
+        .collect::<Result<_, _>>()
+        .map_err(anyhow::Error::msg)?;
+    let plain = backend::device(&cfg.run.device, cfg.run.devices[0]).map_err(anyhow::Error::msg)?;
     plain.seed(cfg.run.seed);
-    let device = plain.clone().autodiff();
+    let device = devices[0].clone();
     let mut model = model_config(cfg).init(&device);
     if !cfg.model.weights.is_empty() {
         let (b, report) = load_torchvision(model.backbone, Path::new(&cfg.model.weights))?;
@@ -310,27 +377,21 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
                 }
             }
             if !images.is_empty() {
-                let x = images_to_tensor(&images.iter().collect::<Vec<_>>(), &device);
-                let mut rng = SplitMix64::from_key(&[seed, 0xBA7C, progress.global_step as u64]);
-                let losses = model.forward_train(x, &targets, &mut rng);
-                let values = losses.values();
+                let key = [seed, 0xBA7C, progress.global_step as u64];
+                let (values, grads) = if devices.len() == 1 {
+                    let x = images_to_tensor(&images.iter().collect::<Vec<_>>(), &device);
+                    let mut rng = SplitMix64::from_key(&key);
+                    let losses = model.forward_train(x, &targets, &mut rng);
+                    let values = losses.values();
+                    check_finite(&values, epoch, step, &last)?;
+                    let grads = GradientsParams::from_grads(losses.total().backward(), &model);
+                    (values, grads)
+                } else {
+                    data_parallel_losses(
+                        &model, &devices, &images, &targets, key, epoch, step, &last,
+                    )?
+                };
                 let total: f64 = values.iter().map(|(_, v)| v).sum();
-                if !total.is_finite() {
-                    let parts: Vec<String> =
-                        values.iter().map(|(k, v)| format!("{k}={v}")).collect();
-                    bail!(
-                        "non-finite loss at epoch {} step {} ({}); stopped without saving it — the last good checkpoint is {}",
-                        epoch + 1,
-                        step,
-                        parts.join(", "),
-                        if last.exists() {
-                            last.display().to_string()
-                        } else {
-                            "(none yet)".into()
-                        }
-                    );
-                }
-                let grads = GradientsParams::from_grads(losses.total().backward(), &model);
                 model = optim.step(lr, model, grads);
                 summary.losses.push(total);
                 images_done += images.len();

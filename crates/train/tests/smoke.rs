@@ -185,3 +185,48 @@ fn non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
             .all(|v| v.is_finite())
     );
 }
+
+/// Data-parallel training over two CPU devices (`run.devices = [0, 1]`; flex has one CPU
+/// device, so both shards run on it in their own threads): batches of 2 are split one image
+/// per device, the losses are finite and fall, the weights stay on the main device and the
+/// checkpoint loads back. Real multi-GPU runs take this path with `--device cuda`; not run
+/// here (no GPU).
+#[test]
+fn two_device_data_parallel_training() {
+    let cfg = smoke()
+        .set("run.devices=[0, 1]")
+        .unwrap()
+        .set("optim.batch_size=2")
+        .unwrap()
+        .set("data.copies=2")
+        .unwrap()
+        .set("optim.epochs=3")
+        .unwrap()
+        .set("run.validate_every=0")
+        .unwrap()
+        .set("optim.lr=0.05")
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let s = run(&cfg, &opts(dir.path(), false)).unwrap();
+    // 2 images x 2 copies = 4 items per epoch, 2 per step.
+    assert_eq!(s.global_step, 6);
+    assert!(s.losses.iter().all(|l| l.is_finite()), "{:?}", s.losses);
+    assert!(
+        s.losses[4] + s.losses[5] < s.losses[0] + s.losses[1],
+        "{:?}",
+        s.losses
+    );
+    let w = weights(&dir.path().join("last.ckpt"), &cfg);
+    assert!(w.iter().all(|v| v.is_finite()));
+    // A device list with a repeated index is a config error.
+    let e = smoke()
+        .set("run.devices=[1, 1]")
+        .unwrap()
+        .validate()
+        .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("run.devices must list distinct device indices"),
+        "{e}"
+    );
+}
