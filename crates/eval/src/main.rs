@@ -1,0 +1,506 @@
+//! `eval`: scoring, running trained models, pictures, cross validation and Table 1.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use cornell_data::split::{Folds, SplitConfig};
+use cornell_data::{CornellDataset, OpenOptions, embedded_dataset_dir};
+use eval::crossval::{Table1Options, cross_validate, reproduce_table1};
+use eval::predictions::{PredictedGrasp, Predictions};
+use eval::render::{GalleryOptions, gallery, overlay};
+use eval::runner::evaluate;
+use eval::score::{Protocol, Scope, ScoreReport, protocols_table, score};
+use eval::{plot, write_atomic};
+use serde_json::json;
+use train::config::TrainConfig;
+use train::predict::{Predictor, Which};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "eval",
+    version,
+    about = "Score grasp predictions with the rectangle metric, run trained R2CNN models, cross-validate, reproduce Table 1"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+struct ProtocolArgs {
+    /// Angle threshold in degrees (paper: 30, strict <).
+    #[arg(long, default_value_t = 30.0)]
+    angle_deg: f64,
+    /// Jaccard threshold (paper: 0.25, strict >).
+    #[arg(long, default_value_t = 0.25)]
+    iou: f64,
+}
+
+impl ProtocolArgs {
+    fn protocol(&self) -> Protocol {
+        Protocol::with_thresholds(self.angle_deg, self.iou)
+    }
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Score a predictions file (original image pixels) against a dataset.
+    Score {
+        /// Cornell dataset folder (default: the embedded data/cornell-synth).
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// The predictions JSON file.
+        #[arg(long)]
+        predictions: PathBuf,
+        #[command(flatten)]
+        protocol: ProtocolArgs,
+        /// Score only this fold's test images (with --split and --seed).
+        #[arg(long)]
+        fold: Option<usize>,
+        /// `image` or `object` (with --fold).
+        #[arg(long, default_value = "image")]
+        split: String,
+        /// Split seed (with --fold).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// `protocols`: also score under the variants found in public code, side by side.
+        #[arg(long)]
+        report: Option<String>,
+        /// Per-image results JSON.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// A contact sheet of correct and wrong predictions (PNG).
+        #[arg(long)]
+        gallery: Option<PathBuf>,
+    },
+    /// Evaluate a trained run on its fold's test images: predictions, results, accuracy, fps.
+    Run {
+        /// Run directory (best.ckpt, else last.ckpt) or a .ckpt file.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Another test fold than the run's.
+        #[arg(long)]
+        fold: Option<usize>,
+        /// Another split than the run's.
+        #[arg(long)]
+        split: Option<String>,
+        /// Use last.ckpt even when best.ckpt exists.
+        #[arg(long)]
+        last: bool,
+        /// Compute device (default: the run's).
+        #[arg(long)]
+        device: Option<String>,
+        #[command(flatten)]
+        protocol: ProtocolArgs,
+        /// Untimed passes before timing.
+        #[arg(long, default_value_t = 2)]
+        warmup: usize,
+        /// Output folder (default: the run directory).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Also write gallery.png there.
+        #[arg(long)]
+        gallery: bool,
+    },
+    /// Detect grasps on one image; print them as JSON, optionally draw them.
+    Detect {
+        /// Run directory or .ckpt file.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The image (PNG).
+        #[arg(long)]
+        image: PathBuf,
+        /// Draw the grasps into this PNG.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Grasps to print and draw (1 = the single-grasp answer).
+        #[arg(long, default_value_t = 1)]
+        top: usize,
+        /// Compute device (default: the run's).
+        #[arg(long)]
+        device: Option<String>,
+    },
+    /// A contact sheet of correct and wrong top-1 predictions next to the ground truth.
+    Gallery {
+        /// Cornell dataset folder (default: the embedded data).
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// The predictions JSON file.
+        #[arg(long)]
+        predictions: PathBuf,
+        /// The PNG to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// At most this many correct and this many wrong tiles.
+        #[arg(long, default_value_t = 12)]
+        max: usize,
+    },
+    /// Plot a run's metrics.jsonl (losses, validation accuracy) as a PNG.
+    Plot {
+        /// Run directory (or the metrics.jsonl itself).
+        #[arg(long)]
+        run: PathBuf,
+        /// The PNG to write (default: RUN/curves.png).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Five-fold cross validation: train every fold through the train library, evaluate each,
+    /// report mean ± std.
+    Crossval {
+        /// `image` or `object`.
+        #[arg(long)]
+        split: String,
+        /// TOML overlay over the paper's defaults (without it and --dataset: cpu-small on the
+        /// embedded data).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// `key=value` overlays applied last (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Cornell dataset folder.
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// Folds to run (default 1..=5).
+        #[arg(long, value_delimiter = ',')]
+        folds: Option<Vec<usize>>,
+        /// Output folder (one run per fold, crossval.md, crossval.json).
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        protocol: ProtocolArgs,
+    },
+    /// The paper's Table 1: anchor scales x inclined NMS x image-/object-wise.
+    Table1 {
+        /// Cornell dataset folder (not needed with --tiny).
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// Folder with the table1-*.toml overlays.
+        #[arg(long, default_value = "configs")]
+        configs: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// One step per fold of a tiny network on the embedded data (what CI runs).
+        #[arg(long)]
+        tiny: bool,
+        /// Folds to run (default 1..=5).
+        #[arg(long, value_delimiter = ',')]
+        folds: Option<Vec<usize>>,
+        /// `key=value` overlays applied last (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+const CPU_SMALL: &str = include_str!("../../../configs/cpu-small.toml");
+
+fn open_dataset(dir: Option<&Path>, min_size: u32) -> Result<CornellDataset> {
+    let dir = dir.map_or_else(embedded_dataset_dir, Path::to_path_buf);
+    Ok(CornellDataset::open(
+        &dir,
+        &OpenOptions {
+            min_image_size: min_size,
+            z_file: None,
+        },
+    )?)
+}
+
+fn write_json(path: &Path, v: &impl serde::Serialize) -> Result<()> {
+    write_atomic(path, serde_json::to_string_pretty(v)?.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {
+    if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    img.save(path)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn print_report(report: &ScoreReport) {
+    println!("{}", report.summary_line());
+    println!("protocol: {}", report.protocol);
+    if !report.missing.is_empty() {
+        println!(
+            "{} images had no predictions (counted wrong): {}",
+            report.missing.len(),
+            report.missing.join(" ")
+        );
+    }
+    if !report.no_grasps.is_empty() {
+        println!(
+            "{} images had an entry without grasps (counted wrong): {}",
+            report.no_grasps.len(),
+            report.no_grasps.join(" ")
+        );
+    }
+}
+
+fn main() -> ExitCode {
+    match dispatch(Cli::parse().command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let chain: Vec<String> = e.chain().map(ToString::to_string).collect();
+            eprintln!("error: {}", chain.join(": "));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(cmd: Command) -> Result<()> {
+    match cmd {
+        Command::Score {
+            dataset,
+            predictions,
+            protocol,
+            fold,
+            split,
+            seed,
+            report,
+            out,
+            gallery: gallery_png,
+        } => {
+            let ds = open_dataset(dataset.as_deref(), 1)?;
+            let preds = Predictions::read(&predictions)?;
+            let scope = match fold {
+                None => Scope::All,
+                Some(f) => {
+                    let folds = Folds::new(
+                        &ds.ids(),
+                        ds.objects(),
+                        SplitConfig {
+                            kind: split.parse()?,
+                            num_folds: 5,
+                            seed,
+                        },
+                    )?;
+                    Scope::Images(format!("fold {f} ({split}-wise) test"), folds.test_ids(f)?)
+                }
+            };
+            let name = predictions.display().to_string();
+            let main = score(&ds, &scope, &preds, &name, &protocol.protocol())?;
+            print_report(&main);
+            match report.as_deref() {
+                None => {}
+                Some("protocols") => {
+                    let reports = Protocol::variants()
+                        .iter()
+                        .map(|p| score(&ds, &scope, &preds, &name, p))
+                        .collect::<Result<Vec<_>, _>>()?;
+                    println!("\nthe same predictions under the protocols found in public code:\n");
+                    print!("{}", protocols_table(&reports));
+                }
+                Some(other) => bail!("--report {other}: the only report is `protocols`"),
+            }
+            if let Some(o) = out {
+                write_json(&o, &main)?;
+                println!("per-image results: {}", o.display());
+            }
+            if let Some(g) = gallery_png {
+                write_png(&g, &gallery(&ds, &main, &GalleryOptions::default())?)?;
+                println!("gallery: {}", g.display());
+            }
+        }
+        Command::Run {
+            checkpoint,
+            fold,
+            split,
+            last,
+            device,
+            protocol,
+            warmup,
+            out,
+            gallery: want_gallery,
+        } => {
+            let which = if last { Which::Last } else { Which::BestOrLast };
+            let predictor = Predictor::load(&checkpoint, which, device.as_deref())?;
+            let mut cfg = predictor.config.clone();
+            if let Some(f) = fold {
+                cfg.data.fold = f;
+            }
+            if let Some(s) = split {
+                cfg.data.split = s;
+            }
+            cfg.validate()?;
+            let e = evaluate(&predictor, &cfg, &protocol.protocol(), warmup)?;
+            let dir = out.unwrap_or_else(|| {
+                if checkpoint.is_dir() {
+                    checkpoint.clone()
+                } else {
+                    checkpoint
+                        .parent()
+                        .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+                }
+            });
+            println!(
+                "{}: {} on {}",
+                predictor.source.display(),
+                e.scope,
+                train::data::dataset_dir(&cfg.data.dataset).display()
+            );
+            print_report(&e.report);
+            println!("{}", e.timing.summary_line());
+            let pp = dir.join("predictions.json");
+            e.predictions
+                .write(&pp)
+                .with_context(|| format!("writing {}", pp.display()))?;
+            let rp = dir.join("results.json");
+            write_json(&rp, &e.report)?;
+            println!(
+                "predictions: {}\nper-image results: {}",
+                pp.display(),
+                rp.display()
+            );
+            if want_gallery {
+                let ds = train::data::FoldData::new(&cfg)?.dataset;
+                let g = dir.join("gallery.png");
+                let opts = GalleryOptions {
+                    crop: cfg.data.crop,
+                    ..GalleryOptions::default()
+                };
+                write_png(&g, &gallery(&ds, &e.report, &opts)?)?;
+                println!("gallery: {}", g.display());
+            }
+        }
+        Command::Detect {
+            checkpoint,
+            image,
+            out,
+            top,
+            device,
+        } => {
+            let predictor = Predictor::load(&checkpoint, Which::BestOrLast, device.as_deref())?;
+            let img = cornell_data::load_rgb(&image)?;
+            let grasps = predictor.predict(&img)?;
+            let shown: Vec<PredictedGrasp> = grasps
+                .iter()
+                .take(top)
+                .map(|g| PredictedGrasp::from_rect(&g.rect, g.score))
+                .collect();
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&json!({
+                    "image": image.display().to_string(),
+                    "checkpoint": predictor.source.display().to_string(),
+                    "inclined_nms": predictor.model.config.inclined_nms,
+                    "detections": grasps.len(),
+                    "grasps": shown,
+                }))?
+            );
+            if let Some(o) = out {
+                let pairs: Vec<_> = grasps.iter().map(|g| (g.rect, g.score)).collect();
+                write_png(&o, &overlay(&img, &pairs, top))?;
+                eprintln!("overlay: {}", o.display());
+            }
+        }
+        Command::Gallery {
+            dataset,
+            predictions,
+            out,
+            max,
+        } => {
+            let ds = open_dataset(dataset.as_deref(), 1)?;
+            let preds = Predictions::read(&predictions)?;
+            let ids: Vec<_> = preds
+                .images
+                .iter()
+                .filter_map(|i| i.id.parse().ok())
+                .collect();
+            let report = score(
+                &ds,
+                &Scope::Images("predicted".into(), ids),
+                &preds,
+                &predictions.display().to_string(),
+                &Protocol::paper(),
+            )?;
+            let opts = GalleryOptions {
+                max_per_class: max,
+                ..GalleryOptions::default()
+            };
+            write_png(&out, &gallery(&ds, &report, &opts)?)?;
+            println!("{}\ngallery: {}", report.summary_line(), out.display());
+        }
+        Command::Plot { run, out } => {
+            let metrics = if run.is_dir() {
+                run.join("metrics.jsonl")
+            } else {
+                run.clone()
+            };
+            let curves = plot::read_metrics(&metrics)?;
+            let out = out.unwrap_or_else(|| {
+                metrics
+                    .parent()
+                    .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+                    .join("curves.png")
+            });
+            write_png(&out, &plot::render(&curves, &metrics.display().to_string()))?;
+            println!("curves: {}", out.display());
+        }
+        Command::Crossval {
+            split,
+            config,
+            set,
+            dataset,
+            folds,
+            out,
+            protocol,
+        } => {
+            let mut cfg = TrainConfig::default();
+            match &config {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p)
+                        .with_context(|| format!("reading {}", p.display()))?;
+                    cfg = cfg.overlay_toml(&text, &p.display().to_string())?;
+                }
+                None if dataset.is_none() => {
+                    cfg = cfg.overlay_toml(CPU_SMALL, "configs/cpu-small.toml")?;
+                }
+                None => {}
+            }
+            if let Some(d) = &dataset {
+                cfg.data.dataset = d.display().to_string();
+            }
+            cfg.data.split = split;
+            for s in &set {
+                cfg = cfg.set(s)?;
+            }
+            cfg.validate()?;
+            let folds = folds.unwrap_or_else(|| (1..=cfg.data.num_folds).collect());
+            let cv = cross_validate(&cfg, &folds, &out, &protocol.protocol(), false)?;
+            let title = format!("Cross validation ({}-wise)", cv.split);
+            cv.write(&out, &title)?;
+            print!("\n{}", cv.markdown(&title));
+            println!("\nwritten: {}/crossval.md, crossval.json", out.display());
+        }
+        Command::Table1 {
+            dataset,
+            configs,
+            out,
+            tiny,
+            folds,
+            set,
+        } => {
+            let opts = Table1Options {
+                dataset,
+                configs_dir: configs,
+                out: out.clone(),
+                tiny,
+                folds: folds.unwrap_or_else(|| (1..=5).collect()),
+                sets: set,
+                quiet: tiny,
+            };
+            let cells = reproduce_table1(&opts)?;
+            let md = std::fs::read_to_string(out.join("table1.md"))?;
+            print!("{md}");
+            println!(
+                "\n{} cells written to {}/table1.md and table1.json",
+                cells.len(),
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}

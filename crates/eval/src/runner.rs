@@ -1,0 +1,183 @@
+//! A trained run on its fold's test images: predictions in original pixels, the rectangle
+//! metric, and the measured inference speed.
+
+use std::time::Instant;
+
+use anyhow::Result;
+use serde::Serialize;
+use serde_json::json;
+use train::config::TrainConfig;
+use train::data::FoldData;
+use train::predict::Predictor;
+
+use crate::predictions::{ImagePredictions, PredictedGrasp, Predictions};
+use crate::score::{Protocol, Scope, ScoreReport, score};
+
+/// Inference timing over the evaluated images.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Timing {
+    /// Median seconds per image (image in → grasps out: crop, resize, network, NMS).
+    pub median_s: f64,
+    /// Fastest image.
+    pub min_s: f64,
+    /// Slowest image.
+    pub max_s: f64,
+    /// `1 / median_s`.
+    pub fps: f64,
+    /// Images timed.
+    pub images: usize,
+    /// Untimed warm-up passes before them.
+    pub warmup: usize,
+    /// Compute device name.
+    pub backend: String,
+    /// Worker threads (RAYON_NUM_THREADS, else the available cores).
+    pub threads: usize,
+}
+
+impl Timing {
+    /// `inference: 12.3 fps (median 81.3 ms, min …, max …) on flex, 2 threads`.
+    pub fn summary_line(&self) -> String {
+        format!(
+            "inference: {:.2} fps (median {:.1} ms, min {:.1} ms, max {:.1} ms over {} images after {} warm-up) on {}, {} threads",
+            self.fps,
+            1e3 * self.median_s,
+            1e3 * self.min_s,
+            1e3 * self.max_s,
+            self.images,
+            self.warmup,
+            self.backend,
+            self.threads
+        )
+    }
+}
+
+/// The worker threads the CPU backends use.
+pub fn threads() -> usize {
+    std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// The median of a non-empty list.
+pub fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// What evaluating a run produced.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// The predictions (original pixels), with provenance in `meta`.
+    pub predictions: Predictions,
+    /// The score under the requested protocol.
+    pub report: ScoreReport,
+    /// The speed.
+    pub timing: Timing,
+    /// e.g. `fold 3 (object-wise) test`.
+    pub scope: String,
+}
+
+/// Evaluates `predictor` on the test images of the fold `config` describes (its split, fold,
+/// seed and dataset; `config` is usually the predictor's own with `--fold/--split`
+/// overrides). `warmup` untimed passes run on the first image.
+pub fn evaluate(
+    predictor: &Predictor,
+    config: &TrainConfig,
+    protocol: &Protocol,
+    warmup: usize,
+) -> Result<Evaluation> {
+    let mut data = FoldData::new(config)?;
+    let scope = format!(
+        "fold {} ({}-wise) test",
+        config.data.fold, config.data.split
+    );
+    let ids = data.test.clone();
+    let mut images = Vec::with_capacity(ids.len());
+    let mut times = Vec::with_capacity(ids.len());
+    for (k, id) in ids.iter().enumerate() {
+        let (image, _) = data.test_image(*id)?;
+        if k == 0 {
+            for _ in 0..warmup {
+                predictor.predict(image)?;
+            }
+        }
+        let t = Instant::now();
+        let grasps = predictor.predict(image)?;
+        times.push(t.elapsed().as_secs_f64());
+        images.push(ImagePredictions {
+            id: id.to_string(),
+            grasps: grasps
+                .iter()
+                .map(|g| PredictedGrasp::from_rect(&g.rect, g.score))
+                .collect(),
+        });
+    }
+    let timing = if times.is_empty() {
+        Timing {
+            median_s: f64::NAN,
+            min_s: f64::NAN,
+            max_s: f64::NAN,
+            fps: f64::NAN,
+            images: 0,
+            warmup,
+            backend: config.run.device.clone(),
+            threads: threads(),
+        }
+    } else {
+        let m = median(&times);
+        Timing {
+            median_s: m,
+            min_s: times.iter().copied().fold(f64::INFINITY, f64::min),
+            max_s: times.iter().copied().fold(0.0, f64::max),
+            fps: 1.0 / m,
+            images: times.len(),
+            warmup,
+            backend: predictor.config.run.device.clone(),
+            threads: threads(),
+        }
+    };
+    let predictions = Predictions {
+        meta: Some(json!({
+            "checkpoint": predictor.source.display().to_string(),
+            "epoch": predictor.progress.as_ref().map(|p| p.epoch),
+            "global_step": predictor.progress.as_ref().map(|p| p.global_step),
+            "scope": scope,
+            "inclined_nms": predictor.model.config.inclined_nms,
+            "test_transform": {"crop": config.data.crop, "pad": config.data.test_pad, "out_size": config.data.out_size},
+            "timing": timing,
+        })),
+        images,
+    };
+    let report = score(
+        &data.dataset,
+        &Scope::Images(scope.clone(), ids),
+        &predictions,
+        "(the run's predictions)",
+        protocol,
+    )?;
+    Ok(Evaluation {
+        predictions,
+        report,
+        timing,
+        scope,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_of_odd_and_even_lists() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+    }
+}

@@ -1,0 +1,358 @@
+//! Scoring top-1 predictions with the rectangle metric, under the paper's protocol or a
+//! variant found in public code.
+//!
+//! The per-prediction test is [`grasp_geom::RectangleMetric`], the same code the train
+//! crate's validation calls; this module adds the protocol names, the image bookkeeping
+//! (missing images, images without grasps) and the reports.
+
+use std::collections::HashMap;
+use std::fmt;
+
+use cornell_data::{CornellDataset, ImageId};
+use grasp_geom::{GraspRect, RectangleMetric, ThresholdMode, raster_iou, rotated_iou};
+use serde::Serialize;
+
+use crate::predictions::{PredictedGrasp, Predictions};
+
+/// How the Jaccard index is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IouKind {
+    /// Exact polygon intersection (the reference; shapely in Chu et al.'s code).
+    Exact,
+    /// Integer-rounded corners rasterised on the pixel grid, as ggcnn / GR-ConvNet do.
+    Raster,
+}
+
+/// A scoring protocol: the rectangle metric's thresholds and the IoU implementation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Protocol {
+    /// Short name used in reports.
+    pub name: String,
+    /// Where the variant comes from.
+    pub origin: String,
+    /// Angle threshold in degrees.
+    pub angle_deg: f64,
+    /// Jaccard threshold.
+    pub iou: f64,
+    /// Strict (`<`, `>`) or inclusive comparisons.
+    #[serde(skip)]
+    pub mode: ThresholdMode,
+    /// The IoU implementation.
+    pub iou_kind: IouKind,
+}
+
+impl Protocol {
+    /// The paper's protocol (section 4.4): exact polygons, angle < 30°, Jaccard > 0.25.
+    pub fn paper() -> Self {
+        Protocol {
+            name: "paper".into(),
+            origin: "the paper, sec. 4.4 (exact polygon IoU)".into(),
+            angle_deg: 30.0,
+            iou: 0.25,
+            mode: ThresholdMode::Strict,
+            iou_kind: IouKind::Exact,
+        }
+    }
+
+    /// The paper's protocol with other thresholds (named `custom` unless they are the
+    /// paper's).
+    pub fn with_thresholds(angle_deg: f64, iou: f64) -> Self {
+        let p = Protocol::paper();
+        if angle_deg == p.angle_deg && iou == p.iou {
+            return p;
+        }
+        Protocol {
+            name: "custom".into(),
+            origin: "exact polygon IoU, thresholds from the command line".into(),
+            angle_deg,
+            iou,
+            ..p
+        }
+    }
+
+    /// The paper's protocol first, then the variants found in public code.
+    pub fn variants() -> Vec<Protocol> {
+        let paper = Protocol::paper();
+        vec![
+            paper.clone(),
+            Protocol {
+                name: "inclusive".into(),
+                origin: "re-implementations comparing with <= 30° and >= 0.25".into(),
+                mode: ThresholdMode::Inclusive,
+                ..paper.clone()
+            },
+            Protocol {
+                name: "chu-10deg".into(),
+                origin: "Chu et al.'s released evaluation script (angle 10°)".into(),
+                angle_deg: 10.0,
+                ..paper.clone()
+            },
+            Protocol {
+                name: "ggcnn-raster".into(),
+                origin: "ggcnn / GR-ConvNet: rasterised IoU, rounded corners, angle <= 30°".into(),
+                mode: ThresholdMode::InclusiveAngle,
+                iou_kind: IouKind::Raster,
+                ..paper
+            },
+        ]
+    }
+
+    fn metric(&self) -> RectangleMetric {
+        RectangleMetric {
+            max_angle_diff_deg: self.angle_deg,
+            min_jaccard: self.iou,
+            mode: self.mode,
+        }
+    }
+
+    fn jaccard(&self) -> fn(&GraspRect, &GraspRect) -> f64 {
+        match self.iou_kind {
+            IouKind::Exact => rotated_iou,
+            IouKind::Raster => raster_iou,
+        }
+    }
+}
+
+impl fmt::Display for Protocol {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (lt, gt) = match self.mode {
+            ThresholdMode::Strict => ("<", ">"),
+            ThresholdMode::Inclusive => ("<=", ">="),
+            ThresholdMode::InclusiveAngle => ("<=", ">"),
+        };
+        let angle = self.angle_deg;
+        let kind = match self.iou_kind {
+            IouKind::Exact => "exact polygon",
+            IouKind::Raster => "rasterised",
+        };
+        write!(
+            f,
+            "{}: top-1 grasp, angle {lt} {angle}°, {kind} Jaccard {gt} {}",
+            self.name, self.iou
+        )
+    }
+}
+
+/// What happened to one image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImageStatus {
+    /// The top-1 grasp was scored.
+    Scored,
+    /// The predictions have no entry for the image (counts as wrong).
+    Missing,
+    /// The entry has no grasps (counts as wrong).
+    NoGrasps,
+}
+
+/// The result for one image.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImageResult {
+    /// Image id.
+    pub id: String,
+    /// Correct under the protocol.
+    pub correct: bool,
+    /// Scored, missing, or without grasps.
+    pub status: ImageStatus,
+    /// Jaccard index against the matched ground truth (the best-Jaccard passing one when
+    /// correct, else the best-Jaccard one).
+    pub best_jaccard: Option<f64>,
+    /// Angle difference against it, degrees in [0, 90].
+    pub angle_diff_deg: Option<f64>,
+    /// Index of that ground truth in the image's `cpos` file (after dropped NaN rectangles).
+    pub gt_index: Option<usize>,
+    /// The top-1 grasp.
+    pub top1: Option<PredictedGrasp>,
+}
+
+/// A scored predictions file.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScoreReport {
+    /// The protocol, in words.
+    pub protocol: String,
+    /// Its parameters.
+    pub protocol_params: Protocol,
+    /// Correct images.
+    pub correct: usize,
+    /// Images scored (including missing ones).
+    pub total: usize,
+    /// `correct / total`.
+    pub accuracy: f64,
+    /// Ids without an entry.
+    pub missing: Vec<String>,
+    /// Ids whose entry has no grasps.
+    pub no_grasps: Vec<String>,
+    /// Per image, in the order of the scope.
+    pub images: Vec<ImageResult>,
+}
+
+impl ScoreReport {
+    /// `accuracy: P% (correct/total)`.
+    pub fn summary_line(&self) -> String {
+        format!(
+            "accuracy: {:.1}% ({}/{})",
+            100.0 * self.accuracy,
+            self.correct,
+            self.total
+        )
+    }
+}
+
+/// Predictions that do not fit the dataset.
+#[derive(Debug, thiserror::Error)]
+pub enum ScoreError {
+    /// An entry names an image the dataset does not have.
+    #[error("{path}: image {id} is not in the dataset {dataset}")]
+    UnknownImage {
+        /// The predictions file.
+        path: String,
+        /// The id.
+        id: String,
+        /// The dataset folder.
+        dataset: String,
+    },
+    /// An entry names a dataset image outside the scored images (another fold's).
+    #[error("{path}: image {id} is in the dataset but not among the {scope} images scored")]
+    OutOfScope {
+        /// The predictions file.
+        path: String,
+        /// The id.
+        id: String,
+        /// What was scored, e.g. "fold 1 (object-wise) test".
+        scope: String,
+    },
+    /// A grasp that is not a rectangle.
+    #[error("{path}: image {id}: {message}")]
+    BadGrasp {
+        /// The predictions file.
+        path: String,
+        /// The id.
+        id: String,
+        /// Why.
+        message: String,
+    },
+}
+
+/// Which images count. `All` is the whole dataset.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Scope {
+    /// Every image in the dataset.
+    All,
+    /// These images (e.g. a fold's test images), named for messages.
+    Images(String, Vec<ImageId>),
+}
+
+/// Scores the top-1 grasp of every image in `scope` under `protocol`. `path` names the
+/// predictions file in errors.
+pub fn score(
+    dataset: &CornellDataset,
+    scope: &Scope,
+    predictions: &Predictions,
+    path: &str,
+    protocol: &Protocol,
+) -> Result<ScoreReport, ScoreError> {
+    let ids: Vec<ImageId> = match scope {
+        Scope::All => dataset.ids(),
+        Scope::Images(_, ids) => ids.clone(),
+    };
+    let mut by_id: HashMap<ImageId, &[PredictedGrasp]> = HashMap::new();
+    for img in &predictions.images {
+        let unknown = || ScoreError::UnknownImage {
+            path: path.to_string(),
+            id: img.id.clone(),
+            dataset: dataset.root().display().to_string(),
+        };
+        let id: ImageId = img.id.parse().map_err(|_| unknown())?;
+        if dataset.get(id).is_err() {
+            return Err(unknown());
+        }
+        by_id.insert(id, &img.grasps);
+    }
+    if let Scope::Images(name, scoped) = scope
+        && let Some(outside) = by_id.keys().find(|id| !scoped.contains(id))
+    {
+        return Err(ScoreError::OutOfScope {
+            path: path.to_string(),
+            id: outside.to_string(),
+            scope: name.clone(),
+        });
+    }
+    let metric = protocol.metric();
+    let jaccard = protocol.jaccard();
+    let mut report = ScoreReport {
+        protocol: protocol.to_string(),
+        protocol_params: protocol.clone(),
+        correct: 0,
+        total: ids.len(),
+        accuracy: 0.0,
+        missing: Vec::new(),
+        no_grasps: Vec::new(),
+        images: Vec::with_capacity(ids.len()),
+    };
+    for id in ids {
+        let sample = dataset.get(id).expect("scope ids come from the dataset");
+        let mut r = ImageResult {
+            id: id.to_string(),
+            correct: false,
+            status: ImageStatus::Scored,
+            best_jaccard: None,
+            angle_diff_deg: None,
+            gt_index: None,
+            top1: None,
+        };
+        match by_id.get(&id).map(|g| Predictions::top1(g)) {
+            None => {
+                r.status = ImageStatus::Missing;
+                report.missing.push(r.id.clone());
+            }
+            Some(None) => {
+                r.status = ImageStatus::NoGrasps;
+                report.no_grasps.push(r.id.clone());
+            }
+            Some(Some(top)) => {
+                let rect = top.rect().map_err(|e| ScoreError::BadGrasp {
+                    path: path.to_string(),
+                    id: r.id.clone(),
+                    message: e.to_string(),
+                })?;
+                r.top1 = Some(*top);
+                if let Some(m) = metric.match_with(&rect, &sample.positives, jaccard) {
+                    r.correct = m.correct;
+                    r.best_jaccard = Some(m.jaccard);
+                    r.angle_diff_deg = Some(m.angle_diff_deg);
+                    r.gt_index = Some(m.gt_index);
+                }
+            }
+        }
+        report.correct += usize::from(r.correct);
+        report.images.push(r);
+    }
+    report.accuracy = if report.total == 0 {
+        0.0
+    } else {
+        report.correct as f64 / report.total as f64
+    };
+    Ok(report)
+}
+
+/// The same predictions under every protocol variant, as a markdown table.
+pub fn protocols_table(reports: &[ScoreReport]) -> String {
+    let mut s = String::from(
+        "| protocol | accuracy | correct / total | definition | origin |\n|---|---|---|---|---|\n",
+    );
+    for r in reports {
+        let p = &r.protocol_params;
+        let default = if p.name == "paper" { " (default)" } else { "" };
+        let def = r.protocol.split_once(": ").map_or("", |(_, d)| d);
+        s.push_str(&format!(
+            "| {}{default} | {:.1}% | {}/{} | {def} | {} |\n",
+            p.name,
+            100.0 * r.accuracy,
+            r.correct,
+            r.total,
+            p.origin
+        ));
+    }
+    s
+}

@@ -1,0 +1,290 @@
+//! The `eval` binary end to end on the embedded data: score (with the protocols report),
+//! run, detect, gallery, plot, crossval and the tiny Table 1 reproduction.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn eval(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_eval"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+/// A one-step run of the CI smoke network (object-wise fold 2).
+fn tiny_run(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("configs/ci-smoke.toml")).unwrap();
+    let cfg = train::config::TrainConfig::default()
+        .overlay_toml(&text, "ci-smoke")
+        .unwrap()
+        .set("run.max_steps=1")
+        .unwrap()
+        .set("data.split=object")
+        .unwrap()
+        .set("data.fold=2")
+        .unwrap();
+    let out = dir.join("run");
+    train::run::run(
+        &cfg,
+        &train::run::RunOptions {
+            out_dir: out.clone(),
+            resume: false,
+            quiet: true,
+        },
+    )
+    .unwrap();
+    out
+}
+
+#[test]
+fn score_prints_accuracy_and_the_protocols_table() {
+    let dir = tempfile::tempdir().unwrap();
+    // Predictions = the first positive of every embedded image, except pcd0100 (missing).
+    let ds = cornell_data::CornellDataset::open(
+        &cornell_data::embedded_dataset_dir(),
+        &Default::default(),
+    )
+    .unwrap();
+    let images: Vec<_> = ds
+        .samples()
+        .iter()
+        .skip(1)
+        .map(|s| {
+            let g = s.positives[0];
+            serde_json::json!({"id": s.id.to_string(), "grasps": [{"x": g.cx, "y": g.cy, "w": g.w, "h": g.h, "angle_deg": g.angle.degrees(), "score": 1.0}]})
+        })
+        .collect();
+    let p = dir.path().join("p.json");
+    std::fs::write(&p, serde_json::json!({ "images": images }).to_string()).unwrap();
+    let results = dir.path().join("results.json");
+    let sheet = dir.path().join("sheet.png");
+    let (ok, out, err) = eval(&[
+        "score",
+        "--predictions",
+        p.to_str().unwrap(),
+        "--report",
+        "protocols",
+        "--out",
+        results.to_str().unwrap(),
+        "--gallery",
+        sheet.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let n = ds.samples().len();
+    assert!(
+        out.starts_with(&format!(
+            "accuracy: {:.1}% ({}/{n})\n",
+            100.0 * (n - 1) as f64 / n as f64,
+            n - 1
+        )),
+        "{out}"
+    );
+    assert!(
+        out.contains("protocol: paper: top-1 grasp, angle < 30°, exact polygon Jaccard > 0.25")
+    );
+    assert!(
+        out.contains("1 images had no predictions (counted wrong): pcd0100"),
+        "{out}"
+    );
+    assert!(out.contains("| chu-10deg |"), "{out}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&results).unwrap()).unwrap();
+    assert_eq!(r["images"][0]["status"], "missing");
+    assert_eq!(r["images"][1]["correct"], true);
+    assert_eq!(r["images"][1]["gt_index"], 0);
+    assert!(image::open(&sheet).is_ok());
+
+    // A bad file: the error names it and the line.
+    std::fs::write(&p, "{\"images\": [\n  {\"id\": \"pcd0100\"}\n]}").unwrap();
+    let (ok, _, err) = eval(&["score", "--predictions", p.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.starts_with(&format!("error: {}:2:", p.display())),
+        "{err}"
+    );
+    assert!(err.contains("missing field `grasps`"), "{err}");
+}
+
+#[test]
+fn run_detect_gallery_and_plot_on_a_trained_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = tiny_run(dir.path());
+    let r = run.to_str().unwrap();
+    let (ok, out, err) = eval(&["run", "--checkpoint", r, "--warmup", "1", "--gallery"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("fold 2 (object-wise) test"), "{out}");
+    assert!(out.contains("accuracy: "), "{out}");
+    assert!(
+        out.contains("fps (median") && out.contains("on flex"),
+        "{out}"
+    );
+    let preds = eval::predictions::Predictions::read(&run.join("predictions.json")).unwrap();
+    // ci-smoke evaluates two test images.
+    assert_eq!(preds.images.len(), 2);
+    assert!(run.join("results.json").is_file() && run.join("gallery.png").is_file());
+    // The written predictions score to the same number with `score`.
+    let (ok, out2, err) = eval(&[
+        "score",
+        "--predictions",
+        run.join("predictions.json").to_str().unwrap(),
+        "--fold",
+        "2",
+        "--split",
+        "object",
+    ]);
+    assert!(ok, "{err}");
+    // Same correct count; the fold has 8 test images and the run predicted 2 of them
+    // (ci-smoke's max_test_images), so 6 count as missing.
+    let correct = |s: &str| {
+        let l = s.lines().find(|l| l.starts_with("accuracy:")).unwrap();
+        l[l.find('(').unwrap() + 1..l.find('/').unwrap()].to_string()
+    };
+    assert_eq!(correct(&out), correct(&out2));
+    assert!(
+        out2.contains("/8)") && out2.contains("6 images had no predictions"),
+        "{out2}"
+    );
+
+    let img = cornell_data::embedded_dataset_dir().join("01/pcd0100r.png");
+    let overlay = dir.path().join("overlay.png");
+    let (ok, out, err) = eval(&[
+        "detect",
+        "--checkpoint",
+        r,
+        "--image",
+        img.to_str().unwrap(),
+        "--top",
+        "3",
+        "--out",
+        overlay.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["grasps"].as_array().unwrap().len() <= 3);
+    assert_eq!(image::image_dimensions(&overlay).unwrap(), (640, 480));
+
+    let sheet = dir.path().join("g.png");
+    let (ok, out, err) = eval(&[
+        "gallery",
+        "--predictions",
+        run.join("predictions.json").to_str().unwrap(),
+        "--out",
+        sheet.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("gallery: "), "{out}");
+    assert!(sheet.is_file());
+
+    let (ok, out, err) = eval(&["plot", "--run", r]);
+    assert!(ok, "{err}");
+    assert!(out.contains("curves.png"));
+    assert_eq!(
+        image::image_dimensions(run.join("curves.png")).unwrap(),
+        (1200, 460)
+    );
+
+    // A missing checkpoint is a clear error.
+    let (ok, _, err) = eval(&["run", "--checkpoint", "/nonexistent/run"]);
+    assert!(!ok);
+    assert_eq!(
+        err.trim_end(),
+        "error: /nonexistent/run: no such checkpoint file or run directory"
+    );
+}
+
+#[test]
+fn crossval_trains_each_fold_and_reports_mean_and_std() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cv");
+    let args = [
+        "crossval",
+        "--split",
+        "image",
+        "--config",
+        "configs/ci-smoke.toml",
+        "--set",
+        "run.max_steps=1",
+        "--folds",
+        "1,2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (ok, stdout, err) = eval(&args);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("| **mean ± std** |"), "{stdout}");
+    let cv: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("crossval.json")).unwrap()).unwrap();
+    assert_eq!(cv["folds"].as_array().unwrap().len(), 2);
+    assert!(
+        out.join("fold-1/last.ckpt").is_file() && out.join("fold-2/predictions.json").is_file()
+    );
+    // Run again: the folds are complete, so nothing trains and the numbers are the same.
+    let ckpt = std::fs::read(out.join("fold-1/last.ckpt")).unwrap();
+    let (ok, stdout2, err) = eval(&args);
+    assert!(ok, "{err}");
+    assert_eq!(std::fs::read(out.join("fold-1/last.ckpt")).unwrap(), ckpt);
+    let table = |s: &str| {
+        s[s.find("| fold").unwrap()..]
+            .lines()
+            .filter(|l| l.starts_with('|'))
+            .map(|l| l.split('|').take(4).collect::<Vec<_>>().join("|"))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(table(&stdout), table(&stdout2));
+}
+
+/// The whole Table 1 path (both anchor settings x NMS off/on x both splits x five folds) on
+/// the embedded data: what `scripts/reproduce-table1 --tiny` runs.
+#[test]
+fn tiny_table1_reproduction() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t1");
+    let (ok, stdout, err) = eval(&["table1", "--tiny", "--out", out.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(
+        stdout.contains("| Anchor scale | Inclined NMS | Image-wise (ours) | Image-wise (paper) |"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("| (4,8,16,32) | No |"), "{stdout}");
+    assert!(
+        stdout.contains("| 94.8 |") && stdout.contains("| 95.6 |"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("Protocol: paper: top-1 grasp, angle < 30°"),
+        "{stdout}"
+    );
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table1.json")).unwrap()).unwrap();
+    let cells = t["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 8);
+    for c in cells {
+        assert_eq!(c["result"]["folds"].as_array().unwrap().len(), 5);
+    }
+    // One network per (anchors, split, fold), evaluated with NMS off and on.
+    for tag in ["a4-image", "a4-object", "a8-image", "a8-object"] {
+        for f in 1..=5 {
+            let d = out.join(format!("{tag}/fold-{f}"));
+            assert!(
+                d.join("predictions-nms-off.json").is_file(),
+                "{}",
+                d.display()
+            );
+            assert!(
+                d.join("predictions-nms-on.json").is_file(),
+                "{}",
+                d.display()
+            );
+        }
+    }
+}

@@ -1,0 +1,169 @@
+//! Scoring predictions against real labels: the real Cornell sample (CORNELL_SAMPLE) and the
+//! embedded synthetic set. Expected values come from the labels themselves (a ground-truth
+//! rectangle is a perfect prediction) and from exact geometry (a rectangle shifted along its
+//! opening axis by s has IoU (w − s)/(w + s) with the original).
+
+use cornell_data::{CornellDataset, OpenOptions, cornell_sample_from_env, embedded_dataset_dir};
+use eval::predictions::{ImagePredictions, PredictedGrasp, Predictions};
+use eval::score::{ImageStatus, Protocol, Scope, ScoreError, protocols_table, score};
+
+fn open(dir: &std::path::Path) -> CornellDataset {
+    CornellDataset::open(dir, &OpenOptions::default()).unwrap()
+}
+
+/// One prediction per image from its first positive, changed by `f`.
+fn from_first_gt(ds: &CornellDataset, f: impl Fn(PredictedGrasp) -> PredictedGrasp) -> Predictions {
+    Predictions {
+        meta: None,
+        images: ds
+            .samples()
+            .iter()
+            .map(|s| ImagePredictions {
+                id: s.id.to_string(),
+                grasps: vec![f(PredictedGrasp::from_rect(&s.positives[0], 0.9))],
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn ground_truth_scores_100_percent_on_the_real_sample() {
+    let Some(dir) = cornell_sample_from_env() else {
+        return;
+    };
+    let ds = open(&dir);
+    let p = from_first_gt(&ds, |g| g);
+    let r = score(&ds, &Scope::All, &p, "p.json", &Protocol::paper()).unwrap();
+    // 50 images in the sample (scripts/count-cornell-labels).
+    assert_eq!((r.correct, r.total), (50, 50));
+    for img in &r.images {
+        assert_eq!(img.gt_index, Some(0), "{}", img.id);
+        assert!((img.best_jaccard.unwrap() - 1.0).abs() < 1e-9);
+        assert!(img.angle_diff_deg.unwrap() < 1e-6);
+    }
+    assert_eq!(r.summary_line(), "accuracy: 100.0% (50/50)");
+    // Every protocol variant agrees on perfect predictions.
+    for proto in Protocol::variants() {
+        let r = score(&ds, &Scope::All, &p, "p.json", &proto).unwrap();
+        assert_eq!(r.correct, 50, "{}", proto.name);
+    }
+}
+
+#[test]
+fn shifted_predictions_follow_exact_geometry_on_the_real_sample() {
+    let Some(dir) = cornell_sample_from_env() else {
+        return;
+    };
+    let ds = open(&dir);
+    // Shift each first positive along its opening axis by 0.7·w: IoU with it is
+    // 0.3/1.7 = 0.176 < 0.25, so it alone no longer makes the image correct.
+    let p = Predictions {
+        meta: None,
+        images: ds
+            .samples()
+            .iter()
+            .map(|s| {
+                let g = s.positives[0];
+                let (u, _) = g.axes();
+                let d = 0.7 * g.w;
+                ImagePredictions {
+                    id: s.id.to_string(),
+                    grasps: vec![PredictedGrasp {
+                        x: g.cx + d * u.x,
+                        y: g.cy + d * u.y,
+                        ..PredictedGrasp::from_rect(&g, 0.5)
+                    }],
+                }
+            })
+            .collect(),
+    };
+    let r = score(&ds, &Scope::All, &p, "p.json", &Protocol::paper()).unwrap();
+    let loose = score(
+        &ds,
+        &Scope::All,
+        &p,
+        "p.json",
+        &Protocol::with_thresholds(30.0, 0.15),
+    )
+    .unwrap();
+    // With IoU > 0.15 every shifted prediction matches at least its own source rectangle.
+    assert_eq!(loose.correct, 50);
+    assert_eq!(loose.protocol_params.name, "custom");
+    for (a, b) in r.images.iter().zip(&loose.images) {
+        assert!(b.best_jaccard.unwrap() >= 0.3 / 1.7 - 1e-9, "{}", b.id);
+        // Correct under the paper's protocol only through ANOTHER ground truth.
+        if a.correct {
+            assert_ne!(a.gt_index, Some(0), "{}", a.id);
+        }
+    }
+    assert!(
+        r.correct < 50,
+        "some images have no other overlapping grasp"
+    );
+}
+
+#[test]
+fn missing_and_empty_entries_count_as_wrong_and_unknown_ids_are_errors() {
+    let ds = open(&embedded_dataset_dir());
+    let mut p = from_first_gt(&ds, |g| g);
+    let n = p.images.len();
+    p.images.remove(0);
+    p.images[0].grasps.clear();
+    let r = score(&ds, &Scope::All, &p, "p.json", &Protocol::paper()).unwrap();
+    assert_eq!((r.correct, r.total), (n - 2, n));
+    assert_eq!(r.images[0].status, ImageStatus::Missing);
+    assert_eq!(r.images[1].status, ImageStatus::NoGrasps);
+    assert_eq!(r.missing, vec![ds.samples()[0].id.to_string()]);
+    assert_eq!(r.no_grasps, vec![ds.samples()[1].id.to_string()]);
+    p.images[3].id = "pcd9999".into();
+    let e = score(&ds, &Scope::All, &p, "p.json", &Protocol::paper()).unwrap_err();
+    assert!(matches!(e, ScoreError::UnknownImage { .. }));
+    assert!(
+        e.to_string()
+            .starts_with("p.json: image pcd9999 is not in the dataset"),
+        "{e}"
+    );
+    // Scoring a subset: predictions for images outside it are an error too.
+    let p = from_first_gt(&ds, |g| g);
+    let scope = Scope::Images("fold 1 test".into(), vec![ds.samples()[0].id]);
+    let e = score(&ds, &scope, &p, "p.json", &Protocol::paper()).unwrap_err();
+    assert!(
+        e.to_string().contains("not among the fold 1 test images"),
+        "{e}"
+    );
+}
+
+#[test]
+fn protocol_variants_disagree_where_they_should() {
+    let ds = open(&embedded_dataset_dir());
+    // Turned by 20°: wrong for Chu's 10° check, and for the paper only when the rotation
+    // pushes the Jaccard index under 0.25.
+    let p = from_first_gt(&ds, |g| PredictedGrasp {
+        angle_deg: g.angle_deg + 20.0,
+        ..g
+    });
+    let reports: Vec<_> = Protocol::variants()
+        .iter()
+        .map(|v| score(&ds, &Scope::All, &p, "p.json", v).unwrap())
+        .collect();
+    let by = |name: &str| {
+        reports
+            .iter()
+            .find(|r| r.protocol_params.name == name)
+            .unwrap()
+    };
+    assert!(by("paper").correct > 0);
+    assert!(by("chu-10deg").correct < by("paper").correct);
+    assert!(by("inclusive").correct >= by("paper").correct);
+    let table = protocols_table(&reports);
+    assert!(table.contains("| paper (default) |"), "{table}");
+    assert!(
+        table.contains("angle < 30°, exact polygon Jaccard > 0.25"),
+        "{table}"
+    );
+    assert!(table.contains("| ggcnn-raster |"), "{table}");
+    assert!(
+        table.contains("angle <= 30°, rasterised Jaccard > 0.25"),
+        "{table}"
+    );
+}
