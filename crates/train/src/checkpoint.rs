@@ -82,6 +82,17 @@ impl Checkpoint {
 
     /// Writes atomically: temp file, fsync, rename.
     pub fn write(&self, path: &Path) -> Result<(), CheckpointError> {
+        self.write_with_previous(path, None)
+    }
+
+    /// Writes atomically like [`Checkpoint::write`], first keeping the checkpoint at `path`
+    /// (if any) as `previous`: the new file is complete and synced before either rename, so
+    /// at every instant `path` or `previous` holds a whole, good checkpoint.
+    pub fn write_with_previous(
+        &self,
+        path: &Path,
+        previous: Option<&Path>,
+    ) -> Result<(), CheckpointError> {
         let io = |source| CheckpointError::Io {
             path: path.to_path_buf(),
             source,
@@ -104,7 +115,21 @@ impl Checkpoint {
         f.write_all(&self.optim).map_err(io)?;
         f.sync_all().map_err(io)?;
         drop(f);
+        if let Some(prev) = previous
+            && path.exists()
+        {
+            std::fs::rename(path, prev).map_err(|source| CheckpointError::Io {
+                path: prev.to_path_buf(),
+                source,
+            })?;
+        }
         std::fs::rename(&tmp, path).map_err(io)?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            // Persist the renames themselves (best effort: not every platform syncs folders).
+            if let Ok(d) = std::fs::File::open(dir) {
+                let _ = d.sync_all();
+            }
+        }
         Ok(())
     }
 
@@ -200,6 +225,14 @@ mod tests {
                 .to_string()
                 .contains("checksum mismatch")
         );
+        // Keeping the previous one.
+        let prev = dir.path().join("prev.ckpt");
+        sample().write(&p).unwrap();
+        let mut newer = sample();
+        newer.progress.global_step = 46;
+        newer.write_with_previous(&p, Some(&prev)).unwrap();
+        assert_eq!(Checkpoint::read(&p).unwrap().progress.global_step, 46);
+        assert_eq!(Checkpoint::read(&prev).unwrap().progress.global_step, 45);
         std::fs::write(&p, b"hello").unwrap();
         assert!(
             Checkpoint::read(&p)

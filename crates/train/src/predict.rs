@@ -14,7 +14,7 @@ use r2cnn_model::{Grasp, R2cnn, backend};
 
 use crate::checkpoint::{Checkpoint, Progress};
 use crate::config::TrainConfig;
-use crate::run::{load_model_bytes, model_config};
+use crate::run::{init_model, load_model_bytes};
 
 /// A network ready for inference with the test transform of its config.
 pub struct Predictor {
@@ -103,7 +103,8 @@ impl Predictor {
             .with_context(|| format!("{}: the stored config", path.display()))?;
         let name = device.unwrap_or(&config.run.device).to_string();
         let device = backend::device(&name, 0).map_err(anyhow::Error::msg)?;
-        let model = load_model_bytes(model_config(&config).init(&device), &ck.model, &path)?;
+        let fresh = init_model(&config, &device, &device, None);
+        let model = load_model_bytes(fresh, &ck.model, &path)?;
         Ok(Predictor {
             model,
             config,

@@ -98,6 +98,23 @@ pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
         .with_inclined_nms(m.inclined_nms)
 }
 
+/// Serialises seeding and initialisation: Burn's device RNG is one stream per process, so two
+/// runs initialising at once (tests, a notebook) would draw each other's numbers.
+static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A freshly initialised network of `cfg` on `device` (`plain` is its non-autodiff twin,
+/// which holds the RNG). With `seed`, the same seed gives the same weights, whatever other
+/// threads do.
+pub fn init_model(cfg: &TrainConfig, plain: &Device, device: &Device, seed: Option<u64>) -> R2cnn {
+    let _guard = INIT
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(s) = seed {
+        plain.seed(s);
+    }
+    model_config(cfg).init(device)
+}
+
 /// Learning rate at an epoch: `lr · γ^(number of lr_steps ≤ epoch)`.
 pub fn learning_rate(cfg: &TrainConfig, epoch: usize) -> f64 {
     let k = cfg.optim.lr_steps.iter().filter(|&&s| s <= epoch).count();
@@ -138,6 +155,71 @@ impl Metrics {
         writeln!(self.0, "{v}")?;
         self.0.flush()?;
         Ok(())
+    }
+}
+
+/// Drops the records a killed run logged after its checkpoint (steps `>= global_step`,
+/// validations after it), so a resumed run's `metrics.jsonl` has each step once.
+fn drop_metrics_after(path: &Path, global_step: usize) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(());
+    };
+    let keep: Vec<&str> = text
+        .lines()
+        .filter(|l| {
+            let v: serde_json::Value = match serde_json::from_str(l) {
+                Ok(v) => v,
+                // A line cut short by the kill.
+                Err(_) => return false,
+            };
+            let g = v["global_step"].as_u64().unwrap_or(0) as usize;
+            match v["kind"].as_str() {
+                Some("val") => g <= global_step,
+                _ => g < global_step,
+            }
+        })
+        .collect();
+    let mut out = keep.join("\n");
+    if !out.is_empty() {
+        out.push('\n');
+    }
+    std::fs::write(path, out).with_context(|| format!("rewriting {}", path.display()))
+}
+
+/// The checkpoint `--resume` falls back to when `last.ckpt` is corrupt or missing.
+pub const PREVIOUS: &str = "prev.ckpt";
+
+/// The checkpoint to resume from: `last.ckpt`, or — when it is missing, corrupt or was made
+/// with another config — `prev.ckpt`, saying so on stderr.
+pub fn resume_checkpoint(dir: &Path, resolved: &str, quiet: bool) -> Result<(Checkpoint, PathBuf)> {
+    let usable = |path: &Path| -> Result<Checkpoint> {
+        let ck = Checkpoint::read(path)?;
+        if ck.config_toml != resolved {
+            bail!(
+                "{}: was made with a different config; resume with the run's own config.toml",
+                path.display()
+            );
+        }
+        Ok(ck)
+    };
+    let last = dir.join("last.ckpt");
+    let prev = dir.join(PREVIOUS);
+    match usable(&last) {
+        Ok(ck) => Ok((ck, last)),
+        Err(e) if prev.exists() => {
+            let ck = usable(&prev)
+                .with_context(|| format!("{e:#}; the previous checkpoint is no good either"))?;
+            if !quiet {
+                eprintln!(
+                    "warning: {e:#}; resuming from the previous checkpoint {} (epoch {}, global step {})",
+                    prev.display(),
+                    ck.progress.epoch + 1,
+                    ck.progress.global_step
+                );
+            }
+            Ok((ck, prev))
+        }
+        Err(e) => Err(e),
     }
 }
 
@@ -235,9 +317,8 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
         .collect::<Result<_, _>>()
         .map_err(anyhow::Error::msg)?;
     let plain = backend::device(&cfg.run.device, cfg.run.devices[0]).map_err(anyhow::Error::msg)?;
-    plain.seed(cfg.run.seed);
     let device = devices[0].clone();
-    let mut model = model_config(cfg).init(&device);
+    let mut model = init_model(cfg, &plain, &device, Some(cfg.run.seed));
     if !cfg.model.weights.is_empty() {
         let (b, report) = load_torchvision(model.backbone, Path::new(&cfg.model.weights))?;
         model.backbone = b;
@@ -264,19 +345,26 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
         global_step: 0,
         best_accuracy: -1.0,
     };
-    if opts.resume {
-        let ck = Checkpoint::read(&last)?;
-        if ck.config_toml != resolved {
-            bail!(
-                "{}: was made with a different config; resume with the run's own config.toml",
-                last.display()
+    let no_checkpoint_yet = !last.exists() && !dir.join(PREVIOUS).exists();
+    if opts.resume && no_checkpoint_yet {
+        // Killed before its first checkpoint: nothing to lose, start over with the run's config.
+        if !opts.quiet {
+            eprintln!(
+                "warning: {} has no checkpoint yet; starting the run from the beginning",
+                dir.display()
             );
         }
-        model = load_model_bytes(model, &ck.model, &last)?;
+        std::fs::write(dir.join("metrics.jsonl"), "")
+            .with_context(|| format!("truncating {}/metrics.jsonl", dir.display()))?;
+    }
+    if opts.resume && !no_checkpoint_yet {
+        let (ck, used) = resume_checkpoint(dir, &resolved, opts.quiet)?;
+        model = load_model_bytes(model, &ck.model, &used)?;
         optim = optim
             .from_bytes(Bytes::from_bytes_vec(ck.optim))
-            .map_err(|e| anyhow::anyhow!("{}: optimiser state: {e:?}", last.display()))?;
+            .map_err(|e| anyhow::anyhow!("{}: optimiser state: {e:?}", used.display()))?;
         progress = ck.progress;
+        drop_metrics_after(&dir.join("metrics.jsonl"), progress.global_step)?;
         if !opts.quiet {
             println!(
                 "resuming {} at epoch {} step {} (global step {})",
@@ -322,14 +410,16 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
             .into_bytes()
             .map_err(|e| anyhow::anyhow!("saving the optimiser: {e:?}"))?
             .to_vec();
-        Checkpoint {
+        let ck = Checkpoint {
             progress: p.clone(),
             config_toml: resolved.clone(),
             model: model_bytes(model)?,
             optim: optim_bytes,
-        }
-        .write(path)
-        .map_err(anyhow::Error::from)
+        };
+        // `last.ckpt` keeps its predecessor as `prev.ckpt`, the fallback of `--resume`.
+        let previous = (path == last.as_path()).then(|| dir.join(PREVIOUS));
+        ck.write_with_previous(path, previous.as_deref())
+            .map_err(anyhow::Error::from)
     };
 
     let seed = cfg.run.seed;

@@ -8,7 +8,7 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
 use train::checkpoint::Checkpoint;
 use train::config::TrainConfig;
-use train::run::{RunOptions, load_model_bytes, model_config, run};
+use train::run::{RunOptions, init_model, load_model_bytes, run};
 
 fn smoke() -> TrainConfig {
     let text = std::fs::read_to_string(
@@ -46,7 +46,12 @@ impl ModuleVisitor for Values {
 /// All weights of a checkpoint, in module order.
 fn weights(ckpt: &Path, cfg: &TrainConfig) -> Vec<f32> {
     let c = Checkpoint::read(ckpt).unwrap();
-    let model = load_model_bytes(model_config(cfg).init(&Device::flex()), &c.model, ckpt).unwrap();
+    let model = load_model_bytes(
+        init_model(cfg, &Device::flex(), &Device::flex(), None),
+        &c.model,
+        ckpt,
+    )
+    .unwrap();
     let mut v = Values(Vec::new());
     model.visit(&mut v);
     v.0
@@ -143,20 +148,43 @@ fn resumed_run_matches_an_uninterrupted_one() {
 }
 
 #[test]
-fn corrupt_checkpoint_is_refused_on_resume() {
+fn corrupt_checkpoint_falls_back_to_the_previous_one_and_two_are_refused() {
     let cfg = smoke()
-        .set("run.max_steps=1")
+        .set("run.max_steps=2")
+        .unwrap()
+        .set("run.checkpoint_every=1")
         .unwrap()
         .set("run.validate_every=0")
         .unwrap();
     let dir = tempfile::tempdir().unwrap();
-    run(&cfg, &opts(dir.path(), false)).unwrap();
-    let p = dir.path().join("last.ckpt");
-    let bytes = std::fs::read(&p).unwrap();
-    std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
-    let e = run(&cfg, &opts(dir.path(), true)).unwrap_err().to_string();
+    let full = run(&cfg, &opts(dir.path(), false)).unwrap();
+    let (last, prev) = (dir.path().join("last.ckpt"), dir.path().join("prev.ckpt"));
+    assert_eq!(Checkpoint::read(&last).unwrap().progress.global_step, 2);
+    assert_eq!(Checkpoint::read(&prev).unwrap().progress.global_step, 1);
+    let good_last = std::fs::read(&last).unwrap();
+    let good_weights = weights(&last, &cfg);
+    // A truncated last.ckpt: --resume continues from prev.ckpt (step 1) and redoes step 2
+    // exactly.
+    std::fs::write(&last, &good_last[..good_last.len() / 2]).unwrap();
+    let resumed = run(&cfg, &opts(dir.path(), true)).unwrap();
+    assert_eq!(resumed.global_step, 2);
+    assert_eq!(resumed.losses, full.losses[1..].to_vec());
     assert!(
-        e.contains("last.ckpt: corrupt checkpoint: truncated"),
+        weights(&last, &cfg) == good_weights,
+        "weights differ after the fallback"
+    );
+    // Both corrupt: refused, naming both files.
+    let bytes = std::fs::read(&prev).unwrap();
+    std::fs::write(&prev, &bytes[..100]).unwrap();
+    std::fs::write(&last, b"R2GCKPT1 not really").unwrap();
+    let e = format!("{:#}", run(&cfg, &opts(dir.path(), true)).unwrap_err());
+    assert!(e.contains("last.ckpt: corrupt checkpoint"), "{e}");
+    assert!(
+        e.contains("prev.ckpt: corrupt checkpoint: truncated"),
+        "{e}"
+    );
+    assert!(
+        e.contains("the previous checkpoint is no good either"),
         "{e}"
     );
 }
