@@ -51,6 +51,9 @@ pub struct ModelConfig {
     pub backbone: String,
     /// Trainable C4 stages from the top (0..=4).
     pub trainable_layers: usize,
+    /// 0: frozen batch norm (torchvision, for ImageNet weights); N: group norm with N groups,
+    /// trained (for training from random weights).
+    pub norm_groups: usize,
     /// torchvision ImageNet checkpoint (.pth/.safetensors); empty = random initialisation.
     pub weights: String,
     /// Anchor scales in units of 16 px.
@@ -154,6 +157,7 @@ impl Default for TrainConfig {
             model: ModelConfig {
                 backbone: "resnet50".into(),
                 trainable_layers: 2,
+                norm_groups: 0,
                 weights: String::new(),
                 anchor_scales: vec![4.0, 8.0, 16.0, 32.0],
                 anchor_ratios: vec![0.5, 1.0, 2.0],

@@ -75,7 +75,8 @@ pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
         .with_backbone(
             ResNetC4Config::new()
                 .with_depth(depth)
-                .with_trainable_layers(m.trainable_layers),
+                .with_trainable_layers(m.trainable_layers)
+                .with_norm_groups(m.norm_groups),
         )
         .with_anchors(
             AnchorConfig::new()

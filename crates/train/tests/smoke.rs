@@ -258,3 +258,52 @@ fn two_device_data_parallel_training() {
         "{e}"
     );
 }
+
+/// Group norm (for training from random weights) trains its weight and bias, also after a
+/// checkpoint is loaded back, and a resumed group-norm run continues with the same losses.
+#[test]
+fn group_norm_parameters_train_and_survive_a_reload() {
+    let cfg = smoke()
+        .set("model.norm_groups=8")
+        .unwrap()
+        .set("model.trainable_layers=4")
+        .unwrap()
+        .set("run.validate_every=0")
+        .unwrap()
+        .set("optim.epochs=1")
+        .unwrap();
+    let full = tempfile::tempdir().unwrap();
+    let a = run(&cfg, &opts(full.path(), false)).unwrap();
+    let device = Device::flex().autodiff();
+    let c = Checkpoint::read(&full.path().join("last.ckpt")).unwrap();
+    let m = load_model_bytes(
+        init_model(&cfg, &Device::flex(), &device, None),
+        &c.model,
+        Path::new("last.ckpt"),
+    )
+    .unwrap();
+    let bn = &m.backbone.layer3[0].bn1;
+    assert_eq!(bn.groups, 8);
+    assert!(bn.weight.is_require_grad() && bn.bias.is_require_grad());
+    assert!(!bn.running_mean.is_require_grad());
+    // The trained scale moved away from its initial 1.
+    let w = bn.weight.val().into_data().try_to_vec::<f32>().unwrap();
+    assert!(w.iter().any(|v| (v - 1.0).abs() > 1e-6), "{w:?}");
+    // Stop after 2 of the 4 steps, resume with the full config: same last two losses.
+    let part = tempfile::tempdir().unwrap();
+    run(
+        &cfg.clone().set("run.max_steps=2").unwrap(),
+        &opts(part.path(), false),
+    )
+    .unwrap();
+    let ck = Checkpoint::read(&part.path().join("last.ckpt")).unwrap();
+    Checkpoint {
+        config_toml: cfg.to_toml(),
+        ..ck
+    }
+    .write(&part.path().join("last.ckpt"))
+    .unwrap();
+    std::fs::remove_file(part.path().join("prev.ckpt")).ok();
+    let b = run(&cfg, &opts(part.path(), true)).unwrap();
+    assert_eq!(b.losses, a.losses[2..].to_vec());
+}

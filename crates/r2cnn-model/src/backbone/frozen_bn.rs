@@ -8,6 +8,12 @@ use burn::prelude::*;
 /// `y = (x − running_mean) / sqrt(running_var + eps) · weight + bias`, per channel. Field
 /// names are torchvision's, so checkpoints load without renaming. None of the four tensors
 /// receives a gradient.
+///
+/// With `groups > 0` ([`FrozenBatchNorm2d::group_norm`]) the layer is a group normalisation
+/// instead (Wu & He 2018): statistics per image over groups of channels, trainable `weight`
+/// and `bias`, the running statistics unused. That is for training from random weights,
+/// where identity "frozen" statistics normalise nothing; pretrained ImageNet weights use the
+/// frozen form.
 #[derive(Module, Debug)]
 pub struct FrozenBatchNorm2d {
     /// Per-channel scale γ.
@@ -20,6 +26,8 @@ pub struct FrozenBatchNorm2d {
     pub running_var: Param<Tensor<1>>,
     /// Added to the variance (torchvision: 1e-5).
     pub epsilon: f64,
+    /// 0: frozen batch norm; otherwise the number of group-norm groups.
+    pub groups: usize,
 }
 
 impl FrozenBatchNorm2d {
@@ -33,7 +41,22 @@ impl FrozenBatchNorm2d {
             running_mean: frozen(Tensor::zeros([channels], device)),
             running_var: frozen(Tensor::ones([channels], device)),
             epsilon: 1e-5,
+            groups: 0,
         }
+    }
+
+    /// A group normalisation over `channels` in `groups` groups (clamped to a divisor of
+    /// `channels`), weight 1 and bias 0, both trainable.
+    pub fn group_norm(channels: usize, groups: usize, device: &Device) -> Self {
+        let mut g = groups.clamp(1, channels);
+        while channels % g != 0 {
+            g -= 1;
+        }
+        let mut layer = Self::new(channels, device);
+        layer.weight = Param::from_tensor(Tensor::ones([channels], device));
+        layer.bias = Param::from_tensor(Tensor::zeros([channels], device));
+        layer.groups = g;
+        layer
     }
 
     /// The per-channel `(scale, shift)` this layer applies: `y = x·scale + shift`.
@@ -47,8 +70,55 @@ impl FrozenBatchNorm2d {
     /// # Shapes
     /// `[N, C, H, W] → [N, C, H, W]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        if self.groups > 0 {
+            let [n, c, h, w] = x.dims();
+            let g = self.groups;
+            let x = x.reshape([n, g, (c / g) * h * w]);
+            let mean = x.clone().mean_dim(2);
+            let centred = x - mean;
+            let var = centred.clone().powi_scalar(2).mean_dim(2);
+            let y = (centred / (var + self.epsilon).sqrt()).reshape([n, c, h, w]);
+            return y * self.weight.val().reshape([1, c, 1, 1])
+                + self.bias.val().reshape([1, c, 1, 1]);
+        }
         let (scale, shift) = self.scale_shift();
         let c = scale.dims()[0];
         x * scale.reshape([1, c, 1, 1]) + shift.reshape([1, c, 1, 1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn group_norm_normalises_each_group_of_each_image() {
+        let device = Device::flex();
+        // 2 images, 4 channels, 2 groups; values chosen so every group has a different
+        // mean and spread.
+        let v: Vec<f32> = (0..2 * 4 * 3)
+            .map(|i| (i * i % 7) as f32 + i as f32)
+            .collect();
+        let x = Tensor::<4>::from_data(TensorData::new(v, [2, 4, 3, 1]), &device);
+        let gn = FrozenBatchNorm2d::group_norm(4, 2, &device);
+        assert_eq!(gn.groups, 2);
+        let y = gn.forward(x).reshape([2, 2, 6]);
+        let mean = y
+            .clone()
+            .mean_dim(2)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let var = y
+            .powi_scalar(2)
+            .mean_dim(2)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for (m, v) in mean.iter().zip(&var) {
+            assert!(m.abs() < 1e-5 && (v - 1.0).abs() < 1e-3, "mean {m} var {v}");
+        }
+        // Groups clamp to a divisor of the channel count.
+        assert_eq!(FrozenBatchNorm2d::group_norm(6, 4, &device).groups, 3);
     }
 }

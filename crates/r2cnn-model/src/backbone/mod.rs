@@ -72,6 +72,18 @@ pub struct ResNetC4Config {
     /// 3 = layer1–3, 4 = everything including the stem. Default 2: stem and layer1 frozen.
     #[config(default = 2)]
     pub trainable_layers: usize,
+    /// 0: frozen batch norm everywhere (torchvision; for ImageNet weights). N > 0: group norm
+    /// with N groups, trained, for training from random weights.
+    #[config(default = 0)]
+    pub norm_groups: usize,
+}
+
+fn norm(channels: usize, groups: usize, device: &Device) -> FrozenBatchNorm2d {
+    if groups == 0 {
+        FrozenBatchNorm2d::new(channels, device)
+    } else {
+        FrozenBatchNorm2d::group_norm(channels, groups, device)
+    }
 }
 
 /// A 1x1 convolution + frozen BN on the shortcut where the shape changes.
@@ -118,28 +130,35 @@ fn conv(cin: usize, cout: usize, k: usize, stride: usize, device: &Device) -> Co
 }
 
 impl Block {
-    fn new(bottleneck: bool, cin: usize, planes: usize, stride: usize, device: &Device) -> Self {
+    fn new(
+        bottleneck: bool,
+        cin: usize,
+        planes: usize,
+        stride: usize,
+        groups: usize,
+        device: &Device,
+    ) -> Self {
         let cout = if bottleneck { planes * 4 } else { planes };
         let downsample = (stride != 1 || cin != cout).then(|| Downsample {
             conv: conv(cin, cout, 1, stride, device),
-            bn: FrozenBatchNorm2d::new(cout, device),
+            bn: norm(cout, groups, device),
         });
         if bottleneck {
             Block {
                 conv1: conv(cin, planes, 1, 1, device),
-                bn1: FrozenBatchNorm2d::new(planes, device),
+                bn1: norm(planes, groups, device),
                 conv2: conv(planes, planes, 3, stride, device),
-                bn2: FrozenBatchNorm2d::new(planes, device),
+                bn2: norm(planes, groups, device),
                 conv3: Some(conv(planes, cout, 1, 1, device)),
-                bn3: Some(FrozenBatchNorm2d::new(cout, device)),
+                bn3: Some(norm(cout, groups, device)),
                 downsample,
             }
         } else {
             Block {
                 conv1: conv(cin, planes, 3, stride, device),
-                bn1: FrozenBatchNorm2d::new(planes, device),
+                bn1: norm(planes, groups, device),
                 conv2: conv(planes, planes, 3, 1, device),
-                bn2: FrozenBatchNorm2d::new(planes, device),
+                bn2: norm(planes, groups, device),
                 conv3: None,
                 bn3: None,
                 downsample,
@@ -200,6 +219,7 @@ impl ResNetC4Config {
                         cin,
                         planes,
                         if i == 0 { stride } else { 1 },
+                        self.norm_groups,
                         device,
                     );
                     cin = planes * e;
@@ -213,7 +233,7 @@ impl ResNetC4Config {
         let layer3 = layer(256, n3, 2);
         ResNetC4 {
             conv1: conv(3, 64, 7, 2, device),
-            bn1: FrozenBatchNorm2d::new(64, device),
+            bn1: norm(64, self.norm_groups, device),
             layer1,
             layer2,
             layer3,
@@ -224,7 +244,8 @@ impl ResNetC4Config {
 }
 
 impl ResNetC4 {
-    /// Turns gradients off for the frozen stages (BN is frozen everywhere regardless).
+    /// Turns gradients off for the frozen stages (batch norm is frozen everywhere regardless;
+    /// group norm trains with its stage).
     /// Call again after loading weights: loading replaces parameters.
     pub fn apply_freezing(mut self) -> Self {
         let t = self.trainable_layers;
