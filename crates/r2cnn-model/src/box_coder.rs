@@ -62,6 +62,13 @@ impl AxisBoxCoder {
 }
 
 /// Inclined-rectangle coder with weights `(wx, wy, ww, wh, wθ)`.
+///
+/// The centre is normalised by the proposal's width and height as for axis-aligned boxes,
+/// but BOTH side lengths by the proposal's geometric mean side `s = √(w_p·h_p)`: an axis-aligned
+/// proposal says nothing about which of its sides the grasp's opening edge follows, so
+/// `ln(w / w_p)` would make the `w` target jump with the grasp's angle (a 60x20 grasp at 0° and
+/// at 90° share one proposal side but not the other). With `s` the size targets do not depend
+/// on the angle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RotatedBoxCoder {
     /// Weights of centre, log-size and angle deltas.
@@ -82,12 +89,13 @@ impl RotatedBoxCoder {
     pub fn encode(&self, reference: &AxisBox, target: &GraspRect) -> [f64; 5] {
         let (xa, ya) = reference.center();
         let (wa, ha) = (reference.width(), reference.height());
+        let s = (wa * ha).sqrt();
         let [wx, wy, ww, wh, wt] = self.weights;
         [
             wx * (target.cx - xa) / wa,
             wy * (target.cy - ya) / ha,
-            ww * (target.w / wa).ln(),
-            wh * (target.h / ha).ln(),
+            ww * (target.w / s).ln(),
+            wh * (target.h / s).ln(),
             wt * target.angle.radians(),
         ]
     }
@@ -96,12 +104,13 @@ impl RotatedBoxCoder {
     pub fn decode(&self, reference: &AxisBox, deltas: [f64; 5]) -> GraspRect {
         let (xa, ya) = reference.center();
         let (wa, ha) = (reference.width(), reference.height());
+        let s = (wa * ha).sqrt();
         let [wx, wy, ww, wh, wt] = self.weights;
         GraspRect {
             cx: xa + deltas[0] / wx * wa,
             cy: ya + deltas[1] / wy * ha,
-            w: wa * (deltas[2] / ww).min(BBOX_XFORM_CLIP).exp(),
-            h: ha * (deltas[3] / wh).min(BBOX_XFORM_CLIP).exp(),
+            w: s * (deltas[2] / ww).min(BBOX_XFORM_CLIP).exp(),
+            h: s * (deltas[3] / wh).min(BBOX_XFORM_CLIP).exp(),
             angle: GraspAngle::from_radians(deltas[4] / wt),
         }
     }
@@ -140,8 +149,12 @@ mod tests {
         for deg in [-90.0, -45.0, -3.0, 0.0, 30.0, 89.0] {
             let g = GraspRect::from_degrees(150.0, 95.0, 60.0, 18.0, deg).unwrap();
             let d = coder.encode(&proposal, &g);
-            // δθ is θ in radians (weight 1), in [-π/2, π/2).
+            // δθ is θ in radians (weight 1), in [-π/2, π/2); the size deltas are against
+            // s = √(80·40) whatever the angle: 5·ln(60/s), 5·ln(18/s).
             assert!((d[4] - g.angle.radians()).abs() < 1e-12);
+            let s = (80.0f64 * 40.0).sqrt();
+            assert!((d[2] - 5.0 * (60.0 / s).ln()).abs() < 1e-12);
+            assert!((d[3] - 5.0 * (18.0 / s).ln()).abs() < 1e-12);
             let back = coder.decode(&proposal, d);
             assert!(back.approx_eq(&g, 1e-9), "{deg}: {back:?} vs {g:?}");
         }

@@ -31,7 +31,9 @@ fn losses_of_a_seeded_tiny_input_are_pinned() {
         ("rpn_reg", 0.010_960_883),
         ("cls", 0.699_384_1),
         ("hbox", 0.074_570_72),
-        ("rbox", 0.238_068_91),
+        // Re-pinned (was 0.238_068_91) when the rotated coder moved to size deltas against
+        // √(w_p·h_p); the other four terms did not move.
+        ("rbox", 0.232_882_8),
     ];
     for ((name, v), (pname, p)) in got.iter().zip(pinned) {
         assert_eq!(*name, pname);
