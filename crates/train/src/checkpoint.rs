@@ -139,6 +139,11 @@ impl Checkpoint {
             path: path.to_path_buf(),
             source,
         })?;
+        Self::from_bytes(&bytes, path)
+    }
+
+    /// Verifies and splits a checkpoint's bytes; `path` names it in errors.
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> {
         let corrupt = |reason: String| CheckpointError::Corrupt {
             path: path.to_path_buf(),
             reason,
@@ -146,26 +151,27 @@ impl Checkpoint {
         if bytes.len() < 16 || &bytes[..8] != MAGIC {
             return Err(corrupt("not an r2grasp checkpoint (bad magic)".into()));
         }
-        let hlen = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
+        let hlen = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes"));
         let body = &bytes[16..];
-        if hlen > body.len() {
+        if hlen > body.len() as u64 {
             return Err(corrupt(format!(
                 "truncated: header of {hlen} bytes, file has {}",
                 body.len()
             )));
         }
+        let hlen = hlen as usize;
         let header: Header = serde_json::from_slice(&body[..hlen])
             .map_err(|e| corrupt(format!("bad header: {e}")))?;
         let rest = &body[hlen..];
-        let (m, o) = (header.model_len as usize, header.optim_len as usize);
-        if rest.len() != m + o {
+        let (m, o) = (header.model_len, header.optim_len);
+        if m.checked_add(o) != Some(rest.len() as u64) {
             return Err(corrupt(format!(
                 "truncated: expected {} payload bytes, found {}",
-                m + o,
+                u128::from(m) + u128::from(o),
                 rest.len()
             )));
         }
-        let (model, optim) = rest.split_at(m);
+        let (model, optim) = rest.split_at(m as usize);
         if Self::crc(model, optim, &header.config_toml) != header.crc32 {
             return Err(corrupt("checksum mismatch".into()));
         }

@@ -1,0 +1,226 @@
+//! The table of bad inputs that are not dataset files (those are in
+//! `crates/cornell-data/tests/bad_inputs.rs`: NaN rectangle, odd line count, non-numeric
+//! token, empty file, missing image, truncated PNG, wrong image size, empty dataset folder,
+//! bad z.txt). One test per class; each asserts the message names the file (and line where
+//! there is one) and that the call returns an error instead of panicking.
+
+use cornell_data::split::{Folds, SplitConfig, SplitKind};
+use cornell_data::{CornellDataset, OpenOptions};
+use eval::predictions::Predictions;
+use eval::score::{Protocol, Scope, score};
+use r2grasp_tests::embedded_dataset;
+use train::checkpoint::Checkpoint;
+use train::config::TrainConfig;
+use train::run::{RunOptions, run};
+
+fn smoke() -> TrainConfig {
+    let path = r2grasp_tests::workspace_root().join("configs/ci-smoke.toml");
+    TrainConfig::default()
+        .overlay_toml(&std::fs::read_to_string(&path).unwrap(), "ci-smoke.toml")
+        .unwrap()
+        .set("run.max_steps=1")
+        .unwrap()
+        .set("run.validate_every=0")
+        .unwrap()
+}
+
+#[test]
+fn unknown_config_key() {
+    let e = TrainConfig::default()
+        .overlay_toml("[optim]\nlearnin_rate = 0.1\n", "configs/x.toml")
+        .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "configs/x.toml: unknown config key `optim.learnin_rate`"
+    );
+}
+
+#[test]
+fn wrong_config_type() {
+    let e = TrainConfig::default()
+        .overlay_toml("[optim]\nepochs = \"many\"\n", "configs/x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("configs/x.toml: config key `optim.epochs` expects an integer"),
+        "{e}"
+    );
+}
+
+#[test]
+fn fold_out_of_range() {
+    let e = TrainConfig::default()
+        .set("data.fold=6")
+        .unwrap()
+        .validate()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("data.fold") && e.contains('6'), "{e}");
+    let ds = CornellDataset::open(&embedded_dataset(), &OpenOptions::default()).unwrap();
+    let folds = Folds::new(
+        &ds.ids(),
+        ds.objects(),
+        SplitConfig {
+            kind: SplitKind::Object,
+            num_folds: 5,
+            seed: 0,
+        },
+    )
+    .unwrap();
+    assert!(folds.test_ids(0).is_err() && folds.test_ids(6).is_err());
+}
+
+#[test]
+fn dataset_folder_empty() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = CornellDataset::open(dir.path(), &OpenOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains(&dir.path().display().to_string()), "{e}");
+    // Through training: the run stops with the folder named, no panic.
+    let cfg = smoke()
+        .set(&format!(
+            "data.dataset={:?}",
+            dir.path().display().to_string()
+        ))
+        .unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let e = format!(
+        "{:#}",
+        run(
+            &cfg,
+            &RunOptions {
+                out_dir: out.path().join("r"),
+                resume: false,
+                quiet: true
+            }
+        )
+        .unwrap_err()
+    );
+    assert!(e.contains(&dir.path().display().to_string()), "{e}");
+}
+
+#[test]
+fn predictions_for_an_unknown_image_id() {
+    let ds = CornellDataset::open(&embedded_dataset(), &OpenOptions::default()).unwrap();
+    let p = Predictions::parse(
+        r#"{"images": [{"id": "pcd9999", "grasps": [{"x": 1, "y": 2, "w": 3, "h": 4, "angle_deg": 0, "score": 1}]}]}"#,
+        "preds.json",
+    )
+    .unwrap();
+    let e = score(&ds, &Scope::All, &p, "preds.json", &Protocol::paper())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("preds.json: image pcd9999 is not in the dataset"),
+        "{e}"
+    );
+}
+
+#[test]
+fn malformed_predictions_file() {
+    let e = Predictions::parse(
+        "{\"images\": [\n  {\"id\": \"pcd0100\", \"grasps\": [1]}\n]}",
+        "preds.json",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.starts_with("preds.json:2:"), "{e}");
+}
+
+#[test]
+fn truncated_checkpoint() {
+    let out = tempfile::tempdir().unwrap();
+    let cfg = smoke();
+    run(
+        &cfg,
+        &RunOptions {
+            out_dir: out.path().to_path_buf(),
+            resume: false,
+            quiet: true,
+        },
+    )
+    .unwrap();
+    let p = out.path().join("last.ckpt");
+    let bytes = std::fs::read(&p).unwrap();
+    for cut in [0, 7, 16, 100, bytes.len() / 2, bytes.len() - 1] {
+        let e = Checkpoint::from_bytes(&bytes[..cut], &p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with(&format!("{}: corrupt checkpoint", p.display())),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn checkpoint_from_a_different_architecture() {
+    let out = tempfile::tempdir().unwrap();
+    let cfg = smoke();
+    run(
+        &cfg,
+        &RunOptions {
+            out_dir: out.path().to_path_buf(),
+            resume: false,
+            quiet: true,
+        },
+    )
+    .unwrap();
+    let p = out.path().join("last.ckpt");
+    let ck = Checkpoint::read(&p).unwrap();
+    // The weights of the ci-smoke network into a ResNet-34 with other head widths.
+    let other = cfg
+        .clone()
+        .set("model.backbone=resnet34")
+        .unwrap()
+        .set("model.hidden=64")
+        .unwrap();
+    let device = burn::prelude::Device::flex();
+    let fresh = train::run::init_model(&other, &device, &device, None);
+    let e = format!(
+        "{:#}",
+        train::run::load_model_bytes(fresh, &ck.model, &p).unwrap_err()
+    );
+    assert!(e.starts_with(&format!("{}: ", p.display())), "{e}");
+    assert!(
+        e.contains("do not fit this model") || e.contains("loading weights"),
+        "{e}"
+    );
+    // And --resume with another config refuses the checkpoint, naming it.
+    let e = format!(
+        "{:#}",
+        run(
+            &other,
+            &RunOptions {
+                out_dir: out.path().to_path_buf(),
+                resume: true,
+                quiet: true
+            }
+        )
+        .unwrap_err()
+    );
+    assert!(
+        e.contains("last.ckpt: was made with a different config"),
+        "{e}"
+    );
+}
+
+#[test]
+fn run_directory_that_is_a_file() {
+    // A run directory that cannot be created stops the run before any work, naming it.
+    let f = tempfile::NamedTempFile::new().unwrap();
+    let e = format!(
+        "{:#}",
+        run(
+            &smoke(),
+            &RunOptions {
+                out_dir: f.path().join("run"),
+                resume: false,
+                quiet: true
+            }
+        )
+        .unwrap_err()
+    );
+    assert!(e.contains(&f.path().display().to_string()), "{e}");
+}

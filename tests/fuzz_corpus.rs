@@ -1,0 +1,83 @@
+//! Replays the fuzz corpus (`fuzz/corpus/<target>/`) through the same entry points the
+//! cargo-fuzz targets in `fuzz/fuzz_targets/` call, on stable Rust, so every input the
+//! fuzzers kept (and every crash they found, once fixed) is checked in CI without fuzzing.
+//! Each input must give Ok or an error, never a panic.
+
+use std::path::Path;
+
+fn corpus(target: &str) -> Vec<(String, Vec<u8>)> {
+    let dir = r2grasp_tests::workspace_root()
+        .join("fuzz/corpus")
+        .join(target);
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    assert!(!files.is_empty(), "{} is empty", dir.display());
+    files
+        .into_iter()
+        .map(|p| (p.display().to_string(), std::fs::read(&p).unwrap()))
+        .collect()
+}
+
+fn text(bytes: &[u8]) -> Option<&str> {
+    std::str::from_utf8(bytes).ok()
+}
+
+#[test]
+fn rect_file_corpus() {
+    for (name, bytes) in corpus("rect_file") {
+        if let Some(t) = text(&bytes) {
+            let _ = cornell_data::rect_file::parse_rect_file(t, Path::new(&name));
+        }
+    }
+}
+
+#[test]
+fn z_file_corpus() {
+    for (name, bytes) in corpus("z_file") {
+        if let Some(t) = text(&bytes) {
+            let _ = cornell_data::z_file::parse_z_file(t, Path::new(&name));
+        }
+    }
+}
+
+#[test]
+fn config_overlay_corpus() {
+    for (name, bytes) in corpus("config_overlay") {
+        if let Some(t) = text(&bytes)
+            && let Ok(cfg) = train::config::TrainConfig::default().overlay_toml(t, &name)
+        {
+            let _ = cfg.validate();
+            let _ = cfg.to_toml();
+        }
+    }
+}
+
+#[test]
+fn predictions_corpus() {
+    for (name, bytes) in corpus("predictions") {
+        if let Some(t) = text(&bytes)
+            && let Ok(p) = eval::predictions::Predictions::parse(t, &name)
+        {
+            for img in &p.images {
+                if let Some(top) = eval::predictions::Predictions::top1(&img.grasps) {
+                    let _ = top.rect();
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn checkpoint_corpus() {
+    let mut valid = 0;
+    for (name, bytes) in corpus("checkpoint") {
+        valid += usize::from(
+            train::checkpoint::Checkpoint::from_bytes(&bytes, Path::new(&name)).is_ok(),
+        );
+    }
+    // The hand-made seed `small-valid` is a well-formed checkpoint.
+    assert!(valid >= 1);
+}
