@@ -1,0 +1,364 @@
+//! The Burn side of the side-by-side benchmark against the PyTorch peer
+//! (`scripts/pytorch-peer/peer.py`, same command line, same JSON line); `scripts/bench` runs
+//! both and prints the table.
+//!
+//! ```text
+//! cargo bench -p r2cnn-model --bench side_by_side -- --task infer|train [--batch N]
+//!     [--threads T] [--warmup W] [--reps R] [--size 512] [--data DIR] [--seed S] [--json]
+//! ```
+//!
+//! - `infer`: `R2cnnConfig::new().init(&device)` (ResNet-50 C4, the paper's defaults) on
+//!   flex, then `forward_infer(image)`: image tensor in → sorted grasps out (batch 1).
+//! - `train`: one step on the autodiff device: `forward_train`, backward of the summed
+//!   losses, SGD step (lr 0.001, momentum 0.9, dampening 0, weight decay 0.0005).
+//!
+//! The optimiser is Burn's own SGD (`SgdConfig` with PyTorch's dampening 0), built and
+//! stepped exactly as `crates/train/src/run.rs` does.
+//!
+//! Input: images `pcd0100`, `pcd0101`, … of the embedded synthetic data (or `--data`) through
+//! the test transform (centre crop 320, resize to `--size`), with their positive rectangles.
+//! Weights are random, seeded (`--seed`, default 0) and drawn in module order right after
+//! `init` (Burn initialises parameters lazily, at first use), so every process with the same
+//! seed has the same weights. `--save-weights FILE` writes them as safetensors (Burn's names
+//! and layouts) and exits; the peer's `--weights FILE` loads them, so both sides can run the
+//! very same network. `--threads T` runs the process with `RAYON_NUM_THREADS=T`
+//! (re-executing itself when the variable differs). Peak RSS is `VmHWM` of
+//! `/proc/self/status`.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use burn::module::{ModuleVisitor, Param};
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::momentum::MomentumConfig;
+use burn::optim::{GradientsParams, SgdConfig};
+use burn::prelude::*;
+use burn::store::{ModuleSnapshot, SafetensorsStore};
+use cornell_data::augment::TestTransform;
+use cornell_data::{CornellDataset, ImageId, OpenOptions, embedded_dataset_dir};
+use grasp_geom::GraspRect;
+use grasp_geom::rng::SplitMix64;
+use r2cnn_model::input::images_to_tensor;
+use r2cnn_model::{R2cnn, R2cnnConfig};
+use serde_json::{Value, json};
+
+const USAGE: &str = "usage: side_by_side --task infer|train [--batch N] [--threads T] \
+[--warmup W] [--reps R] [--size PX] [--data DIR] [--seed S] [--json]\n       \
+side_by_side --save-weights FILE [--seed S]";
+
+#[derive(Debug)]
+struct Args {
+    task: String,
+    batch: usize,
+    threads: usize,
+    warmup: usize,
+    reps: usize,
+    size: u32,
+    data: Option<PathBuf>,
+    seed: u64,
+    json: bool,
+    save_weights: Option<PathBuf>,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut a = Args {
+        task: String::new(),
+        batch: 1,
+        threads: 2,
+        warmup: 2,
+        reps: 7,
+        size: 512,
+        data: None,
+        seed: 0,
+        json: false,
+        save_weights: None,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().ok_or(format!("{flag} needs a value"));
+        fn num<T: std::str::FromStr>(flag: &str, v: String) -> Result<T, String> {
+            v.parse()
+                .map_err(|_| format!("{flag} expects a number, got `{v}`"))
+        }
+        match flag.as_str() {
+            "--task" => a.task = value()?,
+            "--batch" => a.batch = num(&flag, value()?)?,
+            "--threads" => a.threads = num(&flag, value()?)?,
+            "--warmup" => a.warmup = num(&flag, value()?)?,
+            "--reps" => a.reps = num(&flag, value()?)?,
+            "--size" => a.size = num(&flag, value()?)?,
+            "--seed" => a.seed = num(&flag, value()?)?,
+            "--data" => a.data = Some(PathBuf::from(value()?)),
+            "--json" => a.json = true,
+            "--save-weights" => a.save_weights = Some(PathBuf::from(value()?)),
+            // `cargo bench` passes `--bench` to harness-less benches.
+            "--bench" => {}
+            "-h" | "--help" => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
+            other => return Err(format!("unknown argument `{other}`")),
+        }
+    }
+    if a.save_weights.is_some() {
+        return Ok(a);
+    }
+    match a.task.as_str() {
+        "infer" if a.batch != 1 => {
+            return Err("--task infer takes --batch 1 (forward_infer is one image)".into());
+        }
+        "infer" | "train" => {}
+        "" => return Err("--task is required".into()),
+        t => return Err(format!("--task is infer or train, got `{t}`")),
+    }
+    if a.batch == 0 || a.reps == 0 || a.threads == 0 {
+        return Err("--batch, --reps and --threads must be positive".into());
+    }
+    Ok(a)
+}
+
+/// Runs this binary again with `RAYON_NUM_THREADS` set (the crate forbids `unsafe`, so the
+/// variable cannot be set in-process), forwarding its exit status.
+fn ensure_threads(threads: usize) {
+    let want = threads.to_string();
+    if std::env::var("RAYON_NUM_THREADS").ok().as_deref() == Some(want.as_str()) {
+        return;
+    }
+    let exe = std::env::current_exe().expect("current executable");
+    let status = std::process::Command::new(exe)
+        .args(std::env::args_os().skip(1))
+        .env("RAYON_NUM_THREADS", &want)
+        .status()
+        .expect("re-running with RAYON_NUM_THREADS");
+    std::process::exit(status.code().unwrap_or(1));
+}
+
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// A `/proc/self/status` memory line (`VmHWM`: peak resident set, `VmRSS`: now) in MiB.
+fn status_mib(key: &str) -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with(key))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn peak_rss_mib() -> f64 {
+    status_mib("VmHWM:")
+}
+
+fn features() -> Vec<&'static str> {
+    let mut v = Vec::new();
+    for (on, name) in [
+        (cfg!(feature = "x86-v4"), "x86-v4"),
+        (cfg!(feature = "ndarray"), "ndarray"),
+        (cfg!(feature = "tch"), "tch"),
+        (cfg!(feature = "cuda"), "cuda"),
+        (cfg!(feature = "wgpu"), "wgpu"),
+    ] {
+        if on {
+            v.push(name);
+        }
+    }
+    v
+}
+
+/// `Σ (i + 1) · byte_i` over the RGB bytes, as the peer computes it.
+fn checksum(img: &image::RgbImage) -> u64 {
+    img.as_raw().iter().enumerate().fold(0u64, |acc, (i, &b)| {
+        acc.wrapping_add((i as u64 + 1).wrapping_mul(u64::from(b)))
+    })
+}
+
+fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        (sorted[n / 2 - 1] + sorted[n / 2]) / 2.0
+    }
+}
+
+fn r(v: f64, digits: i32) -> f64 {
+    let p = 10f64.powi(digits);
+    (v * p).round() / p
+}
+
+/// Touches every parameter in module order, so the lazy initialisers draw from the seeded
+/// device RNG in a fixed order.
+struct Materialise;
+
+impl ModuleVisitor for Materialise {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
+/// The default network (ResNet-50 C4) with seeded weights on `device`; `plain` holds the
+/// RNG (`device` may be its autodiff twin).
+fn init_model(plain: &Device, device: &Device, seed: u64) -> R2cnn {
+    plain.seed(seed);
+    let model = R2cnnConfig::new().init(device);
+    model.visit(&mut Materialise);
+    model
+}
+
+fn main() {
+    let args = parse_args().unwrap_or_else(|e| {
+        eprintln!("{e}\n{USAGE}");
+        std::process::exit(2);
+    });
+    if let Some(path) = &args.save_weights {
+        let model = init_model(&Device::flex(), &Device::flex(), args.seed);
+        let mut store = SafetensorsStore::from_file(path).overwrite(true);
+        model.save_into(&mut store).unwrap_or_else(|e| {
+            eprintln!("saving {}: {e}", path.display());
+            std::process::exit(1);
+        });
+        eprintln!("wrote the seed-{} weights to {}", args.seed, path.display());
+        return;
+    }
+    ensure_threads(args.threads);
+
+    let dir = args.data.clone().unwrap_or_else(embedded_dataset_dir);
+    let ds = CornellDataset::open(&dir, &OpenOptions::default()).expect("dataset");
+    let transform = TestTransform {
+        out_size: args.size,
+        ..TestTransform::default()
+    };
+    let inputs: Vec<(image::RgbImage, Vec<GraspRect>)> = (0..args.batch)
+        .map(|i| {
+            let s = ds.get(ImageId(100 + i as u32)).expect("image pcd0100 + i");
+            let out = transform
+                .apply(&s.load_image().expect("image"), &s.positives, &s.negatives)
+                .expect("test transform");
+            (out.image, out.positives)
+        })
+        .collect();
+    let images: Vec<&image::RgbImage> = inputs.iter().map(|(i, _)| i).collect();
+    let targets: Vec<Vec<GraspRect>> = inputs.iter().map(|(_, t)| t.clone()).collect();
+
+    let baseline_rss = status_mib("VmRSS:");
+    let plain = Device::flex();
+    let mut times = Vec::with_capacity(args.reps);
+    let mut extra = serde_json::Map::new();
+    if args.task == "infer" {
+        let model = init_model(&plain, &plain, args.seed);
+        let x = images_to_tensor(&images, &plain);
+        let mut dets = Vec::new();
+        for _ in 0..args.warmup {
+            dets = black_box(model.forward_infer(x.clone()));
+        }
+        for _ in 0..args.reps {
+            let t = Instant::now();
+            dets = black_box(model.forward_infer(x.clone()));
+            times.push(t.elapsed().as_secs_f64());
+        }
+        extra.insert("detections".into(), json!(dets.len()));
+        if let Some(g) = dets.first() {
+            let q = g.rect;
+            extra.insert(
+                "top1".into(),
+                json!([
+                    r(q.cx, 3),
+                    r(q.cy, 3),
+                    r(q.w, 3),
+                    r(q.h, 3),
+                    r(q.angle.degrees(), 3),
+                    r(g.score, 4)
+                ]),
+            );
+        }
+    } else {
+        let device = plain.clone().autodiff();
+        let mut model = init_model(&plain, &device, args.seed);
+        let mut optim = SgdConfig::new()
+            .with_momentum(Some(MomentumConfig {
+                momentum: 0.9,
+                dampening: 0.0,
+                nesterov: false,
+            }))
+            .with_weight_decay(Some(WeightDecayConfig { penalty: 0.0005 }))
+            .init();
+        let x = images_to_tensor(&images, &device);
+        let mut values = Vec::new();
+        for k in 0..args.warmup + args.reps {
+            let t = Instant::now();
+            let mut rng = SplitMix64::new(args.seed.wrapping_add(k as u64));
+            let losses = model.forward_train(x.clone(), &targets, &mut rng);
+            values = losses.values();
+            let grads = GradientsParams::from_grads(losses.total().backward(), &model);
+            model = optim.step(0.001, model, grads);
+            if k >= args.warmup {
+                times.push(t.elapsed().as_secs_f64());
+            }
+        }
+        let total: f64 = values.iter().map(|(_, v)| v).sum();
+        extra.insert("loss".into(), json!(r(total, 5)));
+        let by_name: serde_json::Map<String, Value> = values
+            .iter()
+            .map(|(k, v)| (k.to_string(), json!(r(*v, 5))))
+            .collect();
+        extra.insert("losses".into(), Value::Object(by_name));
+    }
+
+    let mut sorted = times.clone();
+    sorted.sort_by(f64::total_cmp);
+    let mut rec = json!({
+        "side": "burn",
+        "task": args.task,
+        "batch": args.batch,
+        "threads": args.threads,
+        "size": args.size,
+        "warmup": args.warmup,
+        "reps": args.reps,
+        "times_s": times.iter().map(|&t| r(t, 6)).collect::<Vec<_>>(),
+        "median_s": r(median(&sorted), 6),
+        "min_s": r(sorted[0], 6),
+        "max_s": r(sorted[sorted.len() - 1], 6),
+        "peak_rss_mib": r(peak_rss_mib(), 1),
+        "baseline_rss_mib": r(baseline_rss, 1),
+        "weights": format!("seed-{}", args.seed),
+        "backend": "flex",
+        "features": features(),
+        "cpu": cpu_model(),
+        "input_checksums": images.iter().copied().map(checksum).collect::<Vec<_>>(),
+        "ground_truths": targets.iter().map(Vec::len).collect::<Vec<_>>(),
+    });
+    if let Value::Object(m) = &mut rec {
+        m.extend(extra);
+    }
+    if args.json {
+        println!("{rec}");
+    } else {
+        println!(
+            "burn {} batch {}, {} threads: median {:.3} s (min {:.3}, max {:.3}; {} reps after {} warm-up), peak RSS {:.0} MiB; features {:?}",
+            args.task,
+            args.batch,
+            args.threads,
+            median(&sorted),
+            sorted[0],
+            sorted[sorted.len() - 1],
+            args.reps,
+            args.warmup,
+            peak_rss_mib(),
+            features()
+        );
+    }
+}
