@@ -74,6 +74,8 @@ pub struct ModelConfig {
     pub rpn_batch_size_per_image: usize,
     /// Proposals sampled per image.
     pub roi_batch_size_per_image: usize,
+    /// Largest share of grasp (positive) proposals among the sampled ones.
+    pub roi_positive_fraction: f64,
 }
 
 /// Optimiser settings.
@@ -168,6 +170,7 @@ impl Default for TrainConfig {
                 rpn_post_nms_top_n_test: 300,
                 rpn_batch_size_per_image: 256,
                 roi_batch_size_per_image: 128,
+                roi_positive_fraction: 0.25,
             },
             optim: OptimConfig {
                 lr: 0.001,
@@ -413,6 +416,12 @@ impl TrainConfig {
         }
         if self.model.anchor_scales.is_empty() || self.model.anchor_ratios.is_empty() {
             return bad("model.anchor_scales and model.anchor_ratios must not be empty".into());
+        }
+        let f = self.model.roi_positive_fraction;
+        if !(f > 0.0 && f <= 1.0) {
+            return bad(format!(
+                "model.roi_positive_fraction must be in (0, 1], got {f}"
+            ));
         }
         let d = &self.run.devices;
         if d.is_empty() || (1..d.len()).any(|i| d[..i].contains(&d[i])) {

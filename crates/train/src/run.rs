@@ -94,7 +94,8 @@ pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
             RoiHeadsConfig::new()
                 .with_reduce_channels(m.reduce_channels)
                 .with_hidden(m.hidden)
-                .with_batch_size_per_image(m.roi_batch_size_per_image),
+                .with_batch_size_per_image(m.roi_batch_size_per_image)
+                .with_positive_fraction(m.roi_positive_fraction),
         )
         .with_inclined_nms(m.inclined_nms)
 }
