@@ -106,15 +106,25 @@ static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// A freshly initialised network of `cfg` on `device` (`plain` is its non-autodiff twin,
 /// which holds the RNG). With `seed`, the same seed gives the same weights, whatever other
-/// threads do.
+/// threads do. Every parameter is drawn here, under the lock: Burn initialises parameters
+/// lazily, and a draw at first use (or while loading a checkpoint over them) would interleave
+/// with another thread's seeded initialisation.
 pub fn init_model(cfg: &TrainConfig, plain: &Device, device: &Device, seed: Option<u64>) -> R2cnn {
+    struct Materialise;
+    impl burn::module::ModuleVisitor for Materialise {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            let _ = param.val();
+        }
+    }
     let _guard = INIT
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     if let Some(s) = seed {
         plain.seed(s);
     }
-    model_config(cfg).init(device)
+    let model = model_config(cfg).init(device);
+    model.visit(&mut Materialise);
+    model
 }
 
 /// Learning rate at an epoch: `lr · γ^(number of lr_steps ≤ epoch)`.

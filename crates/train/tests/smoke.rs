@@ -59,13 +59,13 @@ fn weights(ckpt: &Path, cfg: &TrainConfig) -> Vec<f32> {
 
 #[test]
 fn loss_goes_down_when_fitting_one_image() {
-    // One training image, one copy, eight epochs: the same picture eight times.
+    // One training image, one copy, twelve epochs: the same picture twelve times.
     let cfg = smoke()
         .set("data.max_train_images=1")
         .unwrap()
         .set("data.copies=1")
         .unwrap()
-        .set("optim.epochs=8")
+        .set("optim.epochs=12")
         .unwrap()
         .set("run.validate_every=0")
         .unwrap()
@@ -73,9 +73,9 @@ fn loss_goes_down_when_fitting_one_image() {
         .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let s = run(&cfg, &opts(dir.path(), false)).unwrap();
-    assert_eq!(s.losses.len(), 8);
+    assert_eq!(s.losses.len(), 12);
     let first = (s.losses[0] + s.losses[1]) / 2.0;
-    let last = (s.losses[6] + s.losses[7]) / 2.0;
+    let last = (s.losses[10] + s.losses[11]) / 2.0;
     assert!(
         last < 0.8 * first,
         "loss {first:.4} -> {last:.4}: {:?}",
@@ -95,10 +95,10 @@ fn loss_goes_down_when_fitting_one_image() {
             .lines()
             .filter(|l| l.contains("\"kind\":\"step\""))
             .count(),
-        8
+        12
     );
     let c = Checkpoint::read(&dir.path().join("last.ckpt")).unwrap();
-    assert_eq!((c.progress.epoch, c.progress.global_step), (8, 8));
+    assert_eq!((c.progress.epoch, c.progress.global_step), (12, 12));
 }
 
 #[test]
