@@ -24,6 +24,19 @@ fn smoke() -> TrainConfig {
         .unwrap()
 }
 
+/// A one-step smoke run in a temporary directory, and its config.
+fn trained() -> (tempfile::TempDir, TrainConfig) {
+    let out = tempfile::tempdir().unwrap();
+    let cfg = smoke();
+    let opts = RunOptions {
+        out_dir: out.path().to_path_buf(),
+        resume: false,
+        quiet: true,
+    };
+    run(&cfg, &opts).unwrap();
+    (out, cfg)
+}
+
 #[test]
 fn unknown_config_key() {
     let e = TrainConfig::default()
@@ -130,17 +143,7 @@ fn malformed_predictions_file() {
 
 #[test]
 fn truncated_checkpoint() {
-    let out = tempfile::tempdir().unwrap();
-    let cfg = smoke();
-    run(
-        &cfg,
-        &RunOptions {
-            out_dir: out.path().to_path_buf(),
-            resume: false,
-            quiet: true,
-        },
-    )
-    .unwrap();
+    let (out, _) = trained();
     let p = out.path().join("last.ckpt");
     let bytes = std::fs::read(&p).unwrap();
     for cut in [0, 7, 16, 100, bytes.len() / 2, bytes.len() - 1] {
@@ -156,17 +159,7 @@ fn truncated_checkpoint() {
 
 #[test]
 fn checkpoint_from_a_different_architecture() {
-    let out = tempfile::tempdir().unwrap();
-    let cfg = smoke();
-    run(
-        &cfg,
-        &RunOptions {
-            out_dir: out.path().to_path_buf(),
-            resume: false,
-            quiet: true,
-        },
-    )
-    .unwrap();
+    let (out, cfg) = trained();
     let p = out.path().join("last.ckpt");
     let ck = Checkpoint::read(&p).unwrap();
     // The weights of the ci-smoke network into a ResNet-34 with other head widths.

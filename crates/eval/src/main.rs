@@ -14,7 +14,6 @@ use eval::runner::evaluate;
 use eval::score::{Protocol, Scope, ScoreReport, protocols_table, score};
 use eval::{plot, write_atomic};
 use serde_json::json;
-use train::config::TrainConfig;
 use train::predict::{Predictor, Which};
 
 #[derive(Parser, Debug)]
@@ -193,8 +192,6 @@ enum Command {
         set: Vec<String>,
     },
 }
-
-const CPU_SMALL: &str = include_str!("../../../configs/cpu-small.toml");
 
 fn open_dataset(dir: Option<&Path>, min_size: u32) -> Result<CornellDataset> {
     let dir = dir.map_or_else(embedded_dataset_dir, Path::to_path_buf);
@@ -448,21 +445,7 @@ fn dispatch(cmd: Command) -> Result<()> {
             out,
             protocol,
         } => {
-            let mut cfg = TrainConfig::default();
-            match &config {
-                Some(p) => {
-                    let text = std::fs::read_to_string(p)
-                        .with_context(|| format!("reading {}", p.display()))?;
-                    cfg = cfg.overlay_toml(&text, &p.display().to_string())?;
-                }
-                None if dataset.is_none() => {
-                    cfg = cfg.overlay_toml(CPU_SMALL, "configs/cpu-small.toml")?;
-                }
-                None => {}
-            }
-            if let Some(d) = &dataset {
-                cfg.data.dataset = d.display().to_string();
-            }
+            let mut cfg = train::config::from_command_line(config.as_deref(), dataset.as_deref())?;
             cfg.data.split = split;
             for s in &set {
                 cfg = cfg.set(s)?;

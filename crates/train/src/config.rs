@@ -433,6 +433,36 @@ impl TrainConfig {
     }
 }
 
+/// The small CPU setting (`configs/cpu-small.toml`), compiled in: what a run without
+/// `--config` and `--dataset` uses.
+pub const CPU_SMALL: &str = include_str!("../../../configs/cpu-small.toml");
+
+/// The config a command line describes: the paper's defaults, then `config_file` — or, when
+/// neither it nor `dataset` is given, [`CPU_SMALL`] on the embedded data — then `dataset`.
+/// `--set` overlays and other flags are the caller's to apply after.
+pub fn from_command_line(
+    config_file: Option<&std::path::Path>,
+    dataset: Option<&std::path::Path>,
+) -> anyhow::Result<TrainConfig> {
+    use anyhow::Context;
+    let mut cfg = TrainConfig::default();
+    match config_file {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            cfg = cfg.overlay_toml(&text, &p.display().to_string())?;
+        }
+        None if dataset.is_none() => {
+            cfg = cfg.overlay_toml(CPU_SMALL, "configs/cpu-small.toml")?;
+        }
+        None => {}
+    }
+    if let Some(d) = dataset {
+        cfg.data.dataset = d.display().to_string();
+    }
+    Ok(cfg)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

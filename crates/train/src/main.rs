@@ -8,9 +8,6 @@ use clap::Parser;
 use train::config::TrainConfig;
 use train::run::{RunOptions, run};
 
-/// The small CPU setting, applied when neither --config nor --dataset is given.
-const CPU_SMALL: &str = include_str!("../../../configs/cpu-small.toml");
-
 #[derive(Parser, Debug)]
 #[command(
     name = "train",
@@ -50,7 +47,6 @@ struct Cli {
 }
 
 fn resolve(cli: &Cli) -> Result<TrainConfig> {
-    let mut cfg = TrainConfig::default();
     if cli.resume {
         let dir = cli.out.as_ref().context("--resume needs --out RUN_DIR")?;
         let path = dir.join("config.toml");
@@ -69,27 +65,14 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
                 path.display()
             );
         }
-        return Ok(cfg.overlay_toml(&text, &path.display().to_string())?);
+        return Ok(TrainConfig::default().overlay_toml(&text, &path.display().to_string())?);
     }
-    match &cli.config {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            cfg = cfg.overlay_toml(&text, &p.display().to_string())?;
-        }
-        None if cli.dataset.is_none() => {
-            cfg = cfg.overlay_toml(CPU_SMALL, "configs/cpu-small.toml")?
-        }
-        None => {}
-    }
+    let mut cfg = train::config::from_command_line(cli.config.as_deref(), cli.dataset.as_deref())?;
     if let Some(f) = cli.fold {
         cfg.data.fold = f;
     }
     if let Some(s) = &cli.split {
         cfg.data.split = s.clone();
-    }
-    if let Some(d) = &cli.dataset {
-        cfg.data.dataset = d.display().to_string();
     }
     if let Some(d) = &cli.device {
         cfg.run.device = d.clone();
