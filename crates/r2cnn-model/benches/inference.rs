@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
-use r2cnn_model::R2cnnConfig;
+use r2cnn_model::{R2cnnConfig, StageTimes};
 
 fn main() {
     let runs: usize = std::env::args()
@@ -40,11 +40,15 @@ fn main() {
         })
         .collect();
     times.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    // One run split by stage (each stage forced to finish by reading its output back).
-    let t = Instant::now();
-    let f = model.backbone.forward(image.clone());
-    let _ = f.clone().slice([0..1, 0..1, 0..1, 0..1]).into_data();
-    let backbone = t.elapsed().as_secs_f64();
+    // Per stage: medians over the timed runs of forward_infer_timed.
+    let stages: Vec<StageTimes> = (0..runs)
+        .map(|_| model.forward_infer_timed(image.clone()).1)
+        .collect();
+    let med = |f: fn(&StageTimes) -> f64| {
+        let mut v: Vec<f64> = stages.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
     println!("R2CNN inference, 1x3x512x512, ResNet-50 C4, backend flex, {threads} threads");
     println!(
         "  median {:.3} s   min {:.3} s   max {:.3} s   ({runs} runs, 2 warm-up)",
@@ -52,8 +56,19 @@ fn main() {
         times[0],
         times[runs - 1]
     );
-    println!(
-        "  backbone alone: {backbone:.3} s ({:.0}% of the median)",
-        100.0 * backbone / times[runs / 2]
-    );
+    let total = times[runs / 2];
+    println!("  per stage (medians):");
+    for (name, f) in [
+        (
+            "backbone (ResNet-50 C4)",
+            (|s: &StageTimes| s.backbone) as fn(&StageTimes) -> f64,
+        ),
+        ("RPN head + read-back", |s| s.rpn_head),
+        ("proposal selection (host)", |s| s.proposals),
+        ("RoIAlign x3 + fc head", |s| s.roi_heads),
+        ("decode + inclined NMS", |s| s.decode_nms),
+    ] {
+        let t = med(f);
+        println!("    {name:<28} {t:.3} s  {:>4.0} %", 100.0 * t / total);
+    }
 }

@@ -298,16 +298,33 @@ fn main() {
             .init();
         let x = images_to_tensor(&images, &device);
         let mut values = Vec::new();
+        let mut split: Vec<[f64; 3]> = Vec::new();
         for k in 0..args.warmup + args.reps {
             let t = Instant::now();
             let mut rng = SplitMix64::new(args.seed.wrapping_add(k as u64));
             let losses = model.forward_train(x.clone(), &targets, &mut rng);
+            // Reading the loss values back ends the (eager) forward pass.
             values = losses.values();
+            let t_fwd = t.elapsed().as_secs_f64();
             let grads = GradientsParams::from_grads(losses.total().backward(), &model);
+            let t_bwd = t.elapsed().as_secs_f64();
             model = optim.step(0.001, model, grads);
             if k >= args.warmup {
-                times.push(t.elapsed().as_secs_f64());
+                let all = t.elapsed().as_secs_f64();
+                times.push(all);
+                split.push([t_fwd, t_bwd - t_fwd, all - t_bwd]);
             }
+        }
+        if !split.is_empty() {
+            let med = |i: usize| {
+                let mut v: Vec<f64> = split.iter().map(|s| s[i]).collect();
+                v.sort_by(f64::total_cmp);
+                r(median(&v), 4)
+            };
+            extra.insert(
+                "split_s".into(),
+                json!({"forward": med(0), "backward": med(1), "optimizer": med(2)}),
+            );
         }
         let total: f64 = values.iter().map(|(_, v)| v).sum();
         extra.insert("loss".into(), json!(r(total, 5)));

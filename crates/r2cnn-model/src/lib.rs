@@ -28,4 +28,4 @@ pub mod sampler;
 
 pub use backbone::{ResNetC4, ResNetC4Config, ResNetDepth};
 pub use loss::Losses;
-pub use model::{Grasp, R2cnn, R2cnnConfig};
+pub use model::{Grasp, R2cnn, R2cnnConfig, StageTimes};

@@ -56,6 +56,21 @@ pub struct Grasp {
     pub score: f64,
 }
 
+/// Wall time of each inference stage, seconds ([`R2cnn::forward_infer_timed`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StageTimes {
+    /// ResNet C4.
+    pub backbone: f64,
+    /// RPN head, its outputs read back to the host.
+    pub rpn_head: f64,
+    /// Proposal selection on the host (decode, clip, top-n, NMS).
+    pub proposals: f64,
+    /// RoIAlign at the three pooled sizes and the fully connected head, read back.
+    pub roi_heads: f64,
+    /// Decoding the grasps and inclined NMS.
+    pub decode_nms: f64,
+}
+
 /// R2CNN for grasps.
 #[derive(Module, Debug)]
 pub struct R2cnn {
@@ -245,16 +260,33 @@ impl R2cnn {
     /// # Shapes
     /// `image: [1, 3, H, W]`
     pub fn forward_infer(&self, image: Tensor<4>) -> Vec<Grasp> {
+        self.forward_infer_timed(image).0
+    }
+
+    /// [`R2cnn::forward_infer`] with the wall time of each stage. The CPU backends run
+    /// eagerly, so a stage's time ends when its last operation returns; on an asynchronous
+    /// backend (GPU) a stage's work may be counted in the next one that reads data back.
+    pub fn forward_infer_timed(&self, image: Tensor<4>) -> (Vec<Grasp>, StageTimes) {
         let [n, _, img_h, img_w] = image.dims();
         assert_eq!(n, 1, "forward_infer takes one image");
         let cfg = &self.config;
+        let mut times = StageTimes::default();
+        let mut clock = std::time::Instant::now();
+        let mut lap = |slot: &mut f64| {
+            *slot = clock.elapsed().as_secs_f64();
+            clock = std::time::Instant::now();
+        };
         let features = self.backbone.forward(image);
+        lap(&mut times.backbone);
         let rpn = self.rpn_head.forward(features.clone());
+        let objectness = host(rpn.objectness);
+        let deltas = host3(rpn.deltas);
+        lap(&mut times.rpn_head);
         let anchors = cfg.anchors.grid(rpn.height, rpn.width);
         let proposals: Vec<AxisBox> = select_proposals(
             &anchors,
-            &host(rpn.objectness),
-            &host3(rpn.deltas),
+            &objectness,
+            &deltas,
             (img_w, img_h),
             &cfg.rpn,
             false,
@@ -262,8 +294,9 @@ impl R2cnn {
         .into_iter()
         .map(|(b, _)| b)
         .collect();
+        lap(&mut times.proposals);
         if proposals.is_empty() {
-            return Vec::new();
+            return (Vec::new(), times);
         }
         let out = self
             .roi_heads
@@ -271,6 +304,7 @@ impl R2cnn {
         let scores = host(softmax(out.class_logits, 1));
         let hbox = host(out.hbox);
         let rbox = host(out.rbox);
+        lap(&mut times.roi_heads);
         let rotated = RotatedBoxCoder::default();
         let mut grasps: Vec<Grasp> = Vec::new();
         for (i, p) in proposals.iter().enumerate() {
@@ -296,7 +330,7 @@ impl R2cnn {
             }
         }
         let limit = cfg.roi_heads.detections_per_img;
-        if cfg.inclined_nms {
+        let grasps = if cfg.inclined_nms {
             let scored: Vec<ScoredGrasp> = grasps
                 .iter()
                 .map(|g| ScoredGrasp {
@@ -312,6 +346,8 @@ impl R2cnn {
             grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
             grasps.truncate(limit);
             grasps
-        }
+        };
+        lap(&mut times.decode_nms);
+        (grasps, times)
     }
 }
