@@ -217,3 +217,36 @@ fn run_directory_that_is_a_file() {
     );
     assert!(e.contains(&f.path().display().to_string()), "{e}");
 }
+
+#[test]
+fn checkpoint_that_cannot_be_written_keeps_the_good_one() {
+    // A run with a good last.ckpt; then its temp file cannot be created (a folder sits
+    // where it would go — what a full disk or a permission change does to the write).
+    let out = tempfile::tempdir().unwrap();
+    let cfg = smoke().set("run.max_steps=2").unwrap();
+    let first = cfg.clone().set("run.max_steps=1").unwrap();
+    let opts = |resume| RunOptions {
+        out_dir: out.path().to_path_buf(),
+        resume,
+        quiet: true,
+    };
+    run(&first, &opts(false)).unwrap();
+    let last = out.path().join("last.ckpt");
+    // Resume under the longer cap (the config must match the checkpoint's).
+    let ck = Checkpoint::read(&last).unwrap();
+    Checkpoint {
+        config_toml: cfg.to_toml(),
+        ..ck
+    }
+    .write(&last)
+    .unwrap();
+    let good = std::fs::read(&last).unwrap();
+    std::fs::create_dir(out.path().join("last.ckpt.tmp")).unwrap();
+    let e = format!("{:#}", run(&cfg, &opts(true)).unwrap_err());
+    assert!(e.contains("last.ckpt"), "{e}");
+    assert_eq!(
+        std::fs::read(&last).unwrap(),
+        good,
+        "the good checkpoint was replaced"
+    );
+}
