@@ -101,7 +101,7 @@ pub fn evaluate_fold(
     dir: &Path,
     nms: Option<bool>,
     protocol: &Protocol,
-) -> Result<(FoldResult, f64)> {
+) -> Result<FoldResult> {
     let mut predictor = Predictor::load(dir, Which::BestOrLast, None)?;
     if let Some(on) = nms {
         predictor.model.config.inclined_nms = on;
@@ -119,18 +119,15 @@ pub fn evaluate_fold(
         &dir.join(format!("results{suffix}.json")),
         serde_json::to_string_pretty(&e.report)?.as_bytes(),
     )?;
-    Ok((
-        FoldResult {
-            fold: cfg.data.fold,
-            accuracy: e.report.accuracy,
-            correct: e.report.correct,
-            total: e.report.total,
-            run_dir: dir.display().to_string(),
-            train_s: 0.0,
-            fps: e.timing.fps,
-        },
-        e.timing.median_s,
-    ))
+    Ok(FoldResult {
+        fold: cfg.data.fold,
+        accuracy: e.report.accuracy,
+        correct: e.report.correct,
+        total: e.report.total,
+        run_dir: dir.display().to_string(),
+        train_s: 0.0,
+        fps: e.timing.fps,
+    })
 }
 
 /// Cross-validates `cfg` over `folds` (its split), one run directory per fold under `out`
@@ -150,7 +147,7 @@ pub fn cross_validate(
         c.validate()?;
         let dir = out.join(format!("fold-{fold}"));
         let train_s = train_fold(&c, &dir, quiet)?;
-        let (mut r, _) = evaluate_fold(&c, &dir, None, protocol)?;
+        let mut r = evaluate_fold(&c, &dir, None, protocol)?;
         r.train_s = train_s;
         if !quiet {
             println!(
@@ -383,7 +380,7 @@ pub fn reproduce_table1(opts: &Table1Options) -> Result<Vec<Table1Cell>> {
                 let dir = base.join(format!("fold-{fold}"));
                 let train_s = train_fold(&c, &dir, opts.quiet)?;
                 for (k, row) in pair.iter().enumerate() {
-                    let (mut r, _) = evaluate_fold(&c, &dir, Some(row.nms), &protocol)?;
+                    let mut r = evaluate_fold(&c, &dir, Some(row.nms), &protocol)?;
                     r.train_s = train_s;
                     per_row[k].push(r);
                 }

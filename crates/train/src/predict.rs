@@ -79,17 +79,6 @@ fn map_box(b: &AxisBox, t: &Similarity) -> AxisBox {
 }
 
 impl Predictor {
-    /// Wraps a trained network (moved to `device` if it is not there).
-    pub fn new(model: R2cnn, config: TrainConfig, device: Device, source: PathBuf) -> Self {
-        Predictor {
-            model,
-            config,
-            source,
-            progress: None,
-            device,
-        }
-    }
-
     /// Loads a checkpoint (file or run directory, see [`checkpoint_path`]) with the config it
     /// was made with. `device` overrides the config's `run.device`.
     pub fn load(arg: &Path, which: Which, device: Option<&str>) -> Result<Self> {

@@ -160,6 +160,30 @@ pub fn load_model_bytes(mut model: R2cnn, bytes: &[u8], what: &Path) -> Result<R
     Ok(model)
 }
 
+/// Every float parameter of a checkpoint's network, flattened in module order, with the
+/// config it was made with (for comparing runs: resume checks, `ckpt-diff`).
+pub fn checkpoint_weights(path: &Path) -> Result<(Vec<f32>, TrainConfig)> {
+    struct Values(Vec<f32>, Option<String>);
+    impl burn::module::ModuleVisitor for Values {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            match param.val().into_data().convert::<f32>().try_to_vec::<f32>() {
+                Ok(v) => self.0.extend(v),
+                Err(e) => self.1 = Some(format!("{e:?}")),
+            }
+        }
+    }
+    let ck = Checkpoint::read(path)?;
+    let cfg = TrainConfig::default().overlay_toml(&ck.config_toml, &path.display().to_string())?;
+    let device = Device::flex();
+    let model = load_model_bytes(init_model(&cfg, &device, &device, None), &ck.model, path)?;
+    let mut v = Values(Vec::new(), None);
+    model.visit(&mut v);
+    if let Some(e) = v.1 {
+        bail!("{}: reading the weights back: {e}", path.display());
+    }
+    Ok((v.0, cfg))
+}
+
 struct Metrics(std::fs::File);
 
 impl Metrics {
@@ -257,17 +281,13 @@ fn check_finite(values: &[(&str, f64)], epoch: usize, step: usize, last: &Path) 
 /// One data-parallel step's losses and summed gradients: the batch split over `devices`
 /// (see [`crate::parallel`]); shard `k` draws its anchor/proposal samples from the step's
 /// key extended with `k`. The reported losses are the shard losses weighted by shard size.
-#[allow(clippy::too_many_arguments)]
 fn data_parallel_losses(
     model: &R2cnn,
     devices: &[Device],
     images: &[image::RgbImage],
     targets: &[Vec<grasp_geom::GraspRect>],
     key: [u64; 3],
-    epoch: usize,
-    step: usize,
-    last: &Path,
-) -> Result<(Vec<(&'static str, f64)>, GradientsParams)> {
+) -> (Vec<(&'static str, f64)>, GradientsParams) {
     let n = images.len();
     let shards = shard_ranges(n, devices.len());
     let (grads, parts) = sharded_gradients(model, devices, shards, |replica, (a, b), dev| {
@@ -288,8 +308,7 @@ fn data_parallel_losses(
             acc.1 += v;
         }
     }
-    check_finite(&values, epoch, step, last)?;
-    Ok((values, grads))
+    (values, grads)
 }
 
 /// Rectangle-metric accuracy of the top-1 grasp over the fold's test images, scored in
@@ -485,14 +504,13 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
                     let mut rng = SplitMix64::from_key(&key);
                     let losses = model.forward_train(x, &targets, &mut rng);
                     let values = losses.values();
-                    check_finite(&values, epoch, step, &last)?;
                     let grads = GradientsParams::from_grads(losses.total().backward(), &model);
                     (values, grads)
                 } else {
-                    data_parallel_losses(
-                        &model, &devices, &images, &targets, key, epoch, step, &last,
-                    )?
+                    data_parallel_losses(&model, &devices, &images, &targets, key)
                 };
+                // Checked before the step: a non-finite loss is never applied.
+                check_finite(&values, epoch, step, &last)?;
                 let total: f64 = values.iter().map(|(_, v)| v).sum();
                 model = optim.step(lr, model, grads);
                 summary.losses.push(total);

@@ -4,11 +4,10 @@
 
 use std::path::Path;
 
-use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
 use train::checkpoint::Checkpoint;
 use train::config::TrainConfig;
-use train::run::{RunOptions, init_model, load_model_bytes, run};
+use train::run::{RunOptions, checkpoint_weights, init_model, load_model_bytes, run};
 
 fn smoke() -> TrainConfig {
     let text = std::fs::read_to_string(
@@ -28,33 +27,9 @@ fn opts(dir: &Path, resume: bool) -> RunOptions {
     }
 }
 
-struct Values(Vec<f32>);
-
-impl ModuleVisitor for Values {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        self.0.extend(
-            param
-                .val()
-                .into_data()
-                .convert::<f32>()
-                .try_to_vec::<f32>()
-                .unwrap(),
-        );
-    }
-}
-
 /// All weights of a checkpoint, in module order.
-fn weights(ckpt: &Path, cfg: &TrainConfig) -> Vec<f32> {
-    let c = Checkpoint::read(ckpt).unwrap();
-    let model = load_model_bytes(
-        init_model(cfg, &Device::flex(), &Device::flex(), None),
-        &c.model,
-        ckpt,
-    )
-    .unwrap();
-    let mut v = Values(Vec::new());
-    model.visit(&mut v);
-    v.0
+fn weights(ckpt: &Path) -> Vec<f32> {
+    checkpoint_weights(ckpt).unwrap().0
 }
 
 #[test]
@@ -136,8 +111,8 @@ fn resumed_run_matches_an_uninterrupted_one() {
     assert_eq!(b2.global_step, 8);
     assert_eq!(b2.losses, a.losses[3..].to_vec(), "resumed losses differ");
     let (wa, wb) = (
-        weights(&full.path().join("last.ckpt"), &cfg),
-        weights(&part.path().join("last.ckpt"), &cfg),
+        weights(&full.path().join("last.ckpt")),
+        weights(&part.path().join("last.ckpt")),
     );
     assert_eq!(wa.len(), wb.len());
     let max_diff = wa
@@ -162,7 +137,7 @@ fn corrupt_checkpoint_falls_back_to_the_previous_one_and_two_are_refused() {
     assert_eq!(Checkpoint::read(&last).unwrap().progress.global_step, 2);
     assert_eq!(Checkpoint::read(&prev).unwrap().progress.global_step, 1);
     let good_last = std::fs::read(&last).unwrap();
-    let good_weights = weights(&last, &cfg);
+    let good_weights = weights(&last);
     // A truncated last.ckpt: --resume continues from prev.ckpt (step 1) and redoes step 2
     // exactly.
     std::fs::write(&last, &good_last[..good_last.len() / 2]).unwrap();
@@ -170,7 +145,7 @@ fn corrupt_checkpoint_falls_back_to_the_previous_one_and_two_are_refused() {
     assert_eq!(resumed.global_step, 2);
     assert_eq!(resumed.losses, full.losses[1..].to_vec());
     assert!(
-        weights(&last, &cfg) == good_weights,
+        weights(&last) == good_weights,
         "weights differ after the fallback"
     );
     // Both corrupt: refused, naming both files.
@@ -208,7 +183,7 @@ fn non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
     assert!(c.progress.global_step >= 1);
     // Its weights are finite.
     assert!(
-        weights(&dir.path().join("last.ckpt"), &cfg)
+        weights(&dir.path().join("last.ckpt"))
             .iter()
             .all(|v| v.is_finite())
     );
@@ -244,7 +219,7 @@ fn two_device_data_parallel_training() {
         "{:?}",
         s.losses
     );
-    let w = weights(&dir.path().join("last.ckpt"), &cfg);
+    let w = weights(&dir.path().join("last.ckpt"));
     assert!(w.iter().all(|v| v.is_finite()));
     // A device list with a repeated index is a config error.
     let e = smoke()

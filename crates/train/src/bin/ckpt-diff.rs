@@ -6,37 +6,11 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{Result, bail};
-use burn::module::{Module, ModuleVisitor, Param};
-use burn::prelude::*;
-use train::checkpoint::Checkpoint;
-use train::config::TrainConfig;
-use train::run::{init_model, load_model_bytes};
-
-struct Values(Vec<f32>);
-
-impl ModuleVisitor for Values {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Ok(v) = param.val().into_data().convert::<f32>().try_to_vec::<f32>() {
-            self.0.extend(v);
-        }
-    }
-}
-
-fn weights(path: &Path) -> Result<(Vec<f32>, String)> {
-    let ck = Checkpoint::read(path)?;
-    let cfg = TrainConfig::default().overlay_toml(&ck.config_toml, &path.display().to_string())?;
-    let model = load_model_bytes(
-        init_model(&cfg, &Device::flex(), &Device::flex(), None),
-        &ck.model,
-        path,
-    )?;
-    let mut v = Values(Vec::new());
-    model.visit(&mut v);
-    Ok((v.0, cfg.model.backbone))
-}
+use train::run::checkpoint_weights;
 
 fn run(a: &Path, b: &Path) -> Result<()> {
-    let ((wa, ba), (wb, bb)) = (weights(a)?, weights(b)?);
+    let ((wa, ca), (wb, cb)) = (checkpoint_weights(a)?, checkpoint_weights(b)?);
+    let (ba, bb) = (ca.model.backbone, cb.model.backbone);
     if wa.len() != wb.len() || ba != bb {
         bail!(
             "{} ({ba}, {} values) and {} ({bb}, {} values) are different architectures",
