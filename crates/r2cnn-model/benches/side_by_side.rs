@@ -29,7 +29,6 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use burn::module::{ModuleVisitor, Param};
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::momentum::MomentumConfig;
 use burn::optim::{GradientsParams, SgdConfig};
@@ -200,22 +199,12 @@ fn r(v: f64, digits: i32) -> f64 {
     (v * p).round() / p
 }
 
-/// Touches every parameter in module order, so the lazy initialisers draw from the seeded
-/// device RNG in a fixed order.
-struct Materialise;
-
-impl ModuleVisitor for Materialise {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        let _ = param.val();
-    }
-}
-
 /// The default network (ResNet-50 C4) with seeded weights on `device`; `plain` holds the
 /// RNG (`device` may be its autodiff twin).
 fn init_model(plain: &Device, device: &Device, seed: u64) -> R2cnn {
     plain.seed(seed);
     let model = R2cnnConfig::new().init(device);
-    model.visit(&mut Materialise);
+    model.materialise();
     model
 }
 

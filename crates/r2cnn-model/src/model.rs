@@ -129,6 +129,19 @@ fn float2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
 }
 
 impl R2cnn {
+    /// Draws every parameter now, in module order. Burn initialises parameters lazily, at
+    /// first use, from the device's (process-wide) RNG; materialising right after seeding
+    /// makes the same seed give the same weights whatever runs later.
+    pub fn materialise(&self) {
+        struct Touch;
+        impl burn::module::ModuleVisitor for Touch {
+            fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+                let _ = param.val();
+            }
+        }
+        self.visit(&mut Touch);
+    }
+
     /// The training forward pass: the five named losses for a batch.
     ///
     /// `images` are normalised ([`crate::input::images_to_tensor`]); `targets[i]` are the

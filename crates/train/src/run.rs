@@ -110,12 +110,6 @@ static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
 /// lazily, and a draw at first use (or while loading a checkpoint over them) would interleave
 /// with another thread's seeded initialisation.
 pub fn init_model(cfg: &TrainConfig, plain: &Device, device: &Device, seed: Option<u64>) -> R2cnn {
-    struct Materialise;
-    impl burn::module::ModuleVisitor for Materialise {
-        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
-            let _ = param.val();
-        }
-    }
     let _guard = INIT
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
@@ -123,7 +117,7 @@ pub fn init_model(cfg: &TrainConfig, plain: &Device, device: &Device, seed: Opti
         plain.seed(s);
     }
     let model = model_config(cfg).init(device);
-    model.visit(&mut Materialise);
+    model.materialise();
     model
 }
 
