@@ -174,6 +174,22 @@ fn local_rect(x: f64, y: f64, w: f64, h: f64, angle: f64) -> GraspRect {
     GraspRect::new(x, y, w, h, angle).expect("finite generator output")
 }
 
+/// Largest gap between neighbouring positive labels along a graspable part, as a share of the
+/// jaw edge `h`. Two equal rectangles offset by `d` along `h` have Jaccard `(h − d)/(h + d)`,
+/// so a grasp anywhere between two labels `0.75·h` apart is at most `0.375·h` from one of
+/// them: Jaccard ≥ 0.45, well above the metric's 0.25 even with some size or angle error.
+/// Sparser labels (the first generator put 2 to 4 per part) score a correct grasp placed
+/// between two labels as wrong.
+pub const LABEL_SPACING: f64 = 0.75;
+
+/// Evenly spaced positions from `from` to `to` (both included), at most `max_step` apart.
+fn spaced(from: f64, to: f64, max_step: f64) -> Vec<f64> {
+    let n = ((to - from) / max_step).ceil().max(1.0) as usize;
+    (0..=n)
+        .map(|k| from + (to - from) * k as f64 / n as f64)
+        .collect()
+}
+
 impl ObjectSpec {
     fn generate(seed: u64, object: usize) -> ObjectSpec {
         let mut rng = SplitMix64::from_key(&[seed, 1, object as u64]);
@@ -201,8 +217,8 @@ impl ObjectSpec {
         let parts = match kind {
             ShapeKind::Bar => {
                 let (l, w) = (rng.uniform(120.0, 180.0), rng.uniform(18.0, 32.0));
-                for t in [-0.3, -0.1, 0.1, 0.3] {
-                    pos.push(local_rect(t * l, 0.0, w + 2.0 * margin, jaw, across));
+                for x in spaced(-0.4 * l, 0.4 * l, LABEL_SPACING * jaw) {
+                    pos.push(local_rect(x, 0.0, w + 2.0 * margin, jaw, across));
                 }
                 neg.push(local_rect(0.0, 0.0, 0.5 * l, jaw, 0.0));
                 neg.push(local_rect(
@@ -222,8 +238,8 @@ impl ObjectSpec {
             ShapeKind::Box => {
                 let l = rng.uniform(80.0, 110.0);
                 let s = rng.uniform(36.0, l / 1.5);
-                for t in [-0.25, 0.0, 0.25] {
-                    pos.push(local_rect(t * l, 0.0, s + 2.0 * margin, jaw + 4.0, across));
+                for x in spaced(-0.3 * l, 0.3 * l, LABEL_SPACING * (jaw + 4.0)) {
+                    pos.push(local_rect(x, 0.0, s + 2.0 * margin, jaw + 4.0, across));
                 }
                 neg.push(local_rect(0.0, 0.0, 0.7 * l, jaw + 4.0, 0.0));
                 neg.push(local_rect(
@@ -242,7 +258,7 @@ impl ObjectSpec {
             }
             ShapeKind::Ellipse => {
                 let (a, b) = (rng.uniform(50.0, 80.0), rng.uniform(16.0, 28.0));
-                for t in [-0.35f64, 0.0, 0.35] {
+                for t in spaced(-0.35, 0.35, LABEL_SPACING * jaw / a) {
                     let half = b * (1.0 - t * t).sqrt();
                     pos.push(local_rect(
                         t * a,
@@ -272,9 +288,12 @@ impl ObjectSpec {
                 let thick = rng.uniform(12.0, 20.0);
                 let r_mid = r_out - thick / 2.0;
                 let start = rng.uniform(0.0, PI / 2.0);
-                for k in 0..4 {
+                // Around the whole rim, at most LABEL_SPACING·jaw apart at the outer end of
+                // the opening edge (neighbours drift apart fastest there).
+                let n = (2.0 * PI * (r_out + margin) / (LABEL_SPACING * jaw)).ceil() as usize;
+                for k in 0..n {
                     // Opening radial (angle α), centred on the rim.
-                    let alpha = start + k as f64 * FRAC_PI_2;
+                    let alpha = start + k as f64 * 2.0 * PI / n as f64;
                     let c = Point::new(r_mid * alpha.cos(), -r_mid * alpha.sin());
                     pos.push(local_rect(c.x, c.y, thick + 2.0 * margin, jaw, alpha));
                 }
@@ -305,21 +324,13 @@ impl ObjectSpec {
                     hx: w / 2.0,
                     hy: b / 2.0,
                 };
-                for t in [0.55, 0.85] {
-                    pos.push(local_rect(
-                        x0 + t * a,
-                        y0 + w / 2.0,
-                        w + 2.0 * margin,
-                        jaw,
-                        across,
-                    ));
-                    pos.push(local_rect(
-                        x0 + w / 2.0,
-                        y0 + t * b,
-                        w + 2.0 * margin,
-                        jaw,
-                        0.0,
-                    ));
+                // Along each arm, from just past the corner square to just short of the end.
+                let (first, step) = (w + jaw / 2.0 + 3.0, LABEL_SPACING * jaw);
+                for x in spaced(x0 + first, x0 + a - jaw / 2.0 - 3.0, step) {
+                    pos.push(local_rect(x, y0 + w / 2.0, w + 2.0 * margin, jaw, across));
+                }
+                for y in spaced(y0 + first, y0 + b - jaw / 2.0 - 3.0, step) {
+                    pos.push(local_rect(x0 + w / 2.0, y, w + 2.0 * margin, jaw, 0.0));
                 }
                 neg.push(local_rect(x0 + a / 2.0, y0 + w / 2.0, 0.6 * a, jaw, 0.0));
                 neg.push(local_rect(
@@ -346,8 +357,10 @@ impl ObjectSpec {
                     hx: head_w / 2.0,
                     hy: head_len / 2.0,
                 };
-                for t in [-0.35, -0.15, 0.05] {
-                    pos.push(local_rect(t * lh, 0.0, wh + 2.0 * margin, jaw, across));
+                // Along the handle, up to a jaw's half width (plus a little) from the head.
+                let end = lh / 2.0 - head_w / 2.0 - jaw / 2.0 - 4.0;
+                for x in spaced(-0.4 * lh, end, LABEL_SPACING * jaw) {
+                    pos.push(local_rect(x, 0.0, wh + 2.0 * margin, jaw, across));
                 }
                 neg.push(local_rect(-0.1 * lh, 0.0, 0.5 * lh, jaw, 0.0));
                 neg.push(local_rect(lh / 2.0, 0.0, 0.7 * head_len, jaw, across));
@@ -636,6 +649,61 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The best exact Jaccard of `r` against the object's positive labels.
+    fn best_label_jaccard(spec: &ObjectSpec, r: &GraspRect) -> f64 {
+        spec.positives
+            .iter()
+            .map(|p| grasp_geom::rotated_iou(p, r))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn a_grasp_between_two_labels_still_scores() {
+        // The labels cover each graspable part densely (LABEL_SPACING): a grasp slid anywhere
+        // between two neighbouring labels of a part (centre, angle interpolated) overlaps one
+        // of them with Jaccard > 0.25, the rectangle metric's threshold. With the first
+        // generator's 2–4 labels per part, grasps halfway between bar labels scored 0.
+        let mut pairs = 0;
+        for object in 0..36 {
+            let spec = ObjectSpec::generate(7, object);
+            for ab in spec.positives.windows(2) {
+                let (a, b) = (ab[0], ab[1]);
+                let turn = b.angle.radians() - a.angle.radians();
+                let turn = turn - PI * (turn / PI).round();
+                // Neighbours on one part: close and nearly parallel (skips an L's arm change).
+                if (b.cx - a.cx).hypot(b.cy - a.cy) > 2.0 * a.h || turn.abs() > 0.6 {
+                    continue;
+                }
+                pairs += 1;
+                for k in 0..=8 {
+                    let s = k as f64 / 8.0;
+                    let between = local_rect(
+                        a.cx + s * (b.cx - a.cx),
+                        a.cy + s * (b.cy - a.cy),
+                        a.w,
+                        a.h,
+                        a.angle.radians() + s * turn,
+                    );
+                    let j = best_label_jaccard(&spec, &between);
+                    assert!(j > 0.3, "{:?} {object}: {between:?} best {j}", spec.kind);
+                }
+            }
+            if spec.kind == ShapeKind::Ring {
+                // Any rim grasp: the first label turned about the ring's centre.
+                let r0 = spec.positives[0];
+                for k in 0..72 {
+                    let turn = Similarity::rotation_about(
+                        Point::new(0.0, 0.0),
+                        k as f64 * 5f64.to_radians(),
+                    );
+                    let j = best_label_jaccard(&spec, &r0.transformed(&turn));
+                    assert!(j > 0.3, "ring {object} turned {}°: best {j}", 5 * k);
+                }
+            }
+        }
+        assert!(pairs > 200, "{pairs} neighbouring label pairs checked");
     }
 
     #[test]
