@@ -1,11 +1,22 @@
-//! RoIAlign (He et al., Mask R-CNN) written on Burn's `grid_sample_2d`, differentiable with
-//! respect to the features.
+//! RoIAlign (He et al., Mask R-CNN), differentiable with respect to the features.
 //!
 //! Each output bin averages `sampling_ratio²` bilinear samples at regularly spaced points
 //! inside the bin, as torchvision's `roi_align` with `aligned=True` (continuous coordinates:
 //! a feature cell `i` covers `[i, i+1)` in feature units, like the project's pixels). Samples
 //! are clamped to the feature map (`Border` padding), which equals torchvision's clamping for
 //! boxes clipped to the image.
+//!
+//! [`RoiAlign::forward`] uses that bilinear sampling and the bin average are separable: for a
+//! box, bin `(i, j)` of channel `c` is `Σ_y Σ_x Wy[i, y]·Wx[j, x]·F[c, y, x]`, where row `i` of
+//! `Wy` holds the averaged interpolation weights of the bin's sample rows (at most
+//! `2·sampling_ratio` non-zeros) and likewise `Wx`. The weights are built on the host from
+//! the box coordinates, and the pooling is two matrix products (`Wy·F`, then `·Wxᵀ` per box),
+//! whose backward passes are matrix products too. [`RoiAlign::forward_grid_sample`] is the
+//! direct formulation on Burn's `grid_sample_2d`, kept as the reference the tests compare
+//! against. `benches/roi_align.rs` (flex, 2 threads, the three poolings): 300 proposals on a
+//! 256-channel 32x32 map 0.17 s vs 0.35 s; forward + backward of 128 RoIs 0.12 s vs 1.85 s —
+//! under autodiff Burn's generic `grid_sample_2d` is element-wise gathers and scatters with
+//! an integer index per channel and sample.
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -28,12 +39,92 @@ pub struct RoiAlign {
     pub sampling_ratio: usize,
 }
 
+/// Adds to `m` (`[bins, size]`, row-major) the interpolation weights along one axis of a box
+/// starting at `start` with length `len` (feature units): row `i` averages the linear
+/// interpolation weights of the `sr` sample positions of bin `i`, clamped to `[0, size − 1]`
+/// in index space (a continuous coordinate `u` is index `u − 0.5`).
+fn axis_weights(start: f64, len: f64, bins: usize, size: usize, sr: usize, m: &mut [f32]) {
+    let bin = len / bins as f64;
+    let top = (size - 1) as f64;
+    for i in 0..bins {
+        let row = &mut m[i * size..(i + 1) * size];
+        for s in 0..sr {
+            let u = start + (i as f64 + (s as f64 + 0.5) / sr as f64) * bin;
+            let v = (u - 0.5).clamp(0.0, top);
+            let lo = v.floor();
+            let frac = v - lo;
+            let lo = lo as usize;
+            let hi = (lo + 1).min(size - 1);
+            row[lo] += ((1.0 - frac) / sr as f64) as f32;
+            row[hi] += (frac / sr as f64) as f32;
+        }
+    }
+}
+
 impl RoiAlign {
     /// Pools every box from one image's feature map.
     ///
     /// # Shapes
     /// `features: [1, C, H, W]`, `boxes`: R boxes in image pixels `→ [R, C, out_h, out_w]`
     pub fn forward(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
+        let [n, c, _, _] = features.dims();
+        assert_eq!(n, 1, "RoiAlign::forward takes one image's features");
+        if boxes.is_empty() {
+            return Tensor::zeros([0, c, self.out_h, self.out_w], &features.device());
+        }
+        if self.out_h > self.out_w {
+            // The first product costs R·out_h·H·C·W: contract the axis with fewer bins first,
+            // by pooling the transposed map with transposed boxes and transposing back.
+            let flipped = RoiAlign {
+                out_h: self.out_w,
+                out_w: self.out_h,
+                ..*self
+            };
+            let boxes: Vec<AxisBox> = boxes
+                .iter()
+                .map(|b| AxisBox::new(b.y1, b.x1, b.y2, b.x2))
+                .collect();
+            return flipped
+                .pool_rows_first(features.swap_dims(2, 3), &boxes)
+                .swap_dims(2, 3);
+        }
+        self.pool_rows_first(features, boxes)
+    }
+
+    /// The separable pooling, contracting rows (H) first. Same shapes as [`RoiAlign::forward`].
+    fn pool_rows_first(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
+        let [_, c, h, w] = features.dims();
+        let (ph, pw, r) = (self.out_h, self.out_w, boxes.len());
+        let sr = self.sampling_ratio.max(1);
+        let s = self.spatial_scale;
+        let device = features.device();
+        let mut wy = vec![0f32; r * ph * h];
+        let mut wx = vec![0f32; r * pw * w];
+        for (k, b) in boxes.iter().enumerate() {
+            let (y0, x0) = (b.y1 * s, b.x1 * s);
+            let (bh, bw) = (b.height() * s, b.width() * s);
+            axis_weights(y0, bh, ph, h, sr, &mut wy[k * ph * h..(k + 1) * ph * h]);
+            axis_weights(x0, bw, pw, w, sr, &mut wx[k * pw * w..(k + 1) * pw * w]);
+        }
+        let wy = Tensor::<2>::from_data(TensorData::new(wy, [r * ph, h]), &device);
+        let wx = Tensor::<3>::from_data(TensorData::new(wx, [r, pw, w]), &device);
+        // F as [H, C·W]; Wy·F = [R·ph, C·W] = [R, ph·C, W]; · Wxᵀ per box = [R, ph·C, pw].
+        let f = features
+            .reshape([c, h, w])
+            .swap_dims(0, 1)
+            .reshape([h, c * w]);
+        let rows = wy.matmul(f).reshape([r, ph * c, w]);
+        rows.matmul(wx.swap_dims(1, 2))
+            .reshape([r, ph, c, pw])
+            .swap_dims(1, 2)
+    }
+
+    /// The same pooling on Burn's `grid_sample_2d` (the direct formulation; the reference
+    /// [`RoiAlign::forward`] is tested against).
+    ///
+    /// # Shapes
+    /// `features: [1, C, H, W]`, `boxes`: R boxes in image pixels `→ [R, C, out_h, out_w]`
+    pub fn forward_grid_sample(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
         let [n, c, h, w] = features.dims();
         assert_eq!(n, 1, "RoiAlign::forward takes one image's features");
         let r = boxes.len();
@@ -125,6 +216,67 @@ mod tests {
         ];
         for (a, b) in v.iter().zip(want) {
             assert!((a - b).abs() < 1e-4, "{v:?}");
+        }
+    }
+
+    #[test]
+    fn separable_pooling_equals_grid_sample_in_values_and_gradients() {
+        // Pseudo-random features and boxes inside, across and outside the map's edges; every
+        // pooled shape; the gradient of a weighted sum of the output w.r.t. the features.
+        let device = Device::flex().autodiff();
+        let (c, h, w) = (5, 9, 13);
+        let mut rng = grasp_geom::rng::SplitMix64::new(17);
+        let v: Vec<f32> = (0..c * h * w)
+            .map(|_| rng.uniform(-1.0, 1.0) as f32)
+            .collect();
+        let boxes = [
+            AxisBox::new(16.0, 16.0, 80.0, 80.0),
+            AxisBox::new(0.0, 0.0, 208.0, 144.0),
+            AxisBox::new(-20.0, 100.0, 37.5, 170.0),
+            AxisBox::new(150.0, 3.0, 151.0, 9.0),
+            AxisBox::new(33.3, 47.1, 129.9, 90.2),
+        ];
+        for (oh, ow) in [(7, 7), (3, 11), (11, 3), (2, 5)] {
+            for sr in [1, 2, 3] {
+                let align = RoiAlign {
+                    out_h: oh,
+                    out_w: ow,
+                    spatial_scale: 1.0 / 16.0,
+                    sampling_ratio: sr,
+                };
+                let run = |direct: bool| {
+                    let f =
+                        Tensor::<4>::from_data(TensorData::new(v.clone(), [1, c, h, w]), &device)
+                            .require_grad();
+                    let out = if direct {
+                        align.forward_grid_sample(f.clone(), &boxes)
+                    } else {
+                        align.forward(f.clone(), &boxes)
+                    };
+                    let n = out.dims().iter().product::<usize>();
+                    let weights: Vec<f32> = (0..n).map(|i| (i as f32).sin()).collect();
+                    let weights = Tensor::<1>::from_data(TensorData::new(weights, [n]), &device)
+                        .reshape(out.dims());
+                    let grads = (out.clone() * weights).sum().backward();
+                    let grad = f.grad(&grads).expect("features get a gradient");
+                    let vals = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+                    (out.dims(), vals(out), vals(grad))
+                };
+                let (dims, out, grad) = run(false);
+                let (want_dims, want_out, want_grad) = run(true);
+                assert_eq!(dims, want_dims);
+                for (what, a, b) in [("values", &out, &want_out), ("gradient", &grad, &want_grad)] {
+                    let worst = a
+                        .iter()
+                        .zip(b)
+                        .map(|(x, y)| (x - y).abs())
+                        .fold(0.0, f32::max);
+                    assert!(
+                        worst < 1e-5,
+                        "{oh}x{ow} sr {sr} {what}: max difference {worst}"
+                    );
+                }
+            }
         }
     }
 
