@@ -97,7 +97,7 @@ pub struct Downsample {
 
 impl Downsample {
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        self.bn.forward(self.conv.forward(x))
+        self.bn.forward_after(&self.conv, x)
     }
 }
 
@@ -173,10 +173,10 @@ impl Block {
             Some(d) => d.forward(x.clone()),
             None => x.clone(),
         };
-        let mut y = relu(self.bn1.forward(self.conv1.forward(x)));
-        y = self.bn2.forward(self.conv2.forward(y));
+        let mut y = relu(self.bn1.forward_after(&self.conv1, x));
+        y = self.bn2.forward_after(&self.conv2, y);
         if let (Some(c3), Some(b3)) = (&self.conv3, &self.bn3) {
-            y = b3.forward(c3.forward(relu(y)));
+            y = b3.forward_after(c3, relu(y));
         }
         relu(y + identity)
     }
@@ -284,7 +284,7 @@ impl ResNetC4 {
     /// # Shapes
     /// `[N, 3, H, W]` (ImageNet-normalised RGB) `→ [N, C4, ⌈H/16⌉, ⌈W/16⌉]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = relu(self.bn1.forward(self.conv1.forward(x)));
+        let x = relu(self.bn1.forward_after(&self.conv1, x));
         let mut x = max_pool2d(
             x,
             MaxPoolOptions::new([3, 3])
