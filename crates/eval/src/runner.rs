@@ -4,6 +4,7 @@
 use std::time::Instant;
 
 use anyhow::Result;
+use r2cnn_model::backend::threads;
 use serde::Serialize;
 use serde_json::json;
 use train::config::TrainConfig;
@@ -49,15 +50,6 @@ impl Timing {
             self.threads
         )
     }
-}
-
-/// The worker threads the CPU backends use.
-pub fn threads() -> usize {
-    std::env::var("RAYON_NUM_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .filter(|&n| n > 0)
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
 /// The median of a non-empty list.

@@ -24,10 +24,7 @@ fn main() {
         .map(|i| ((i % 977) as f32 / 977.0 - 0.5) * 2.0)
         .collect();
     let image = Tensor::<4>::from_data(TensorData::new(v, [1, 3, 512, 512]), &device);
-    let threads = std::env::var("RAYON_NUM_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = r2cnn_model::backend::threads();
     for _ in 0..2 {
         model.forward_infer(image.clone());
     }

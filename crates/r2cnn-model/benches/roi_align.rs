@@ -72,10 +72,7 @@ fn main() {
         .skip(1)
         .find_map(|a| a.parse().ok())
         .unwrap_or(9);
-    let threads = std::env::var("RAYON_NUM_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = r2cnn_model::backend::threads();
     println!(
         "RoIAlign x3 (7x7, 3x11, 11x3, sampling 2), backend flex, {threads} threads, {runs} runs"
     );

@@ -5,6 +5,16 @@
 
 use burn::prelude::*;
 
+/// The worker threads the CPU backends use: `RAYON_NUM_THREADS` when set to a positive
+/// number, else one per available core.
+pub fn threads() -> usize {
+    std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
 /// The backends this build knows, in the order `--help` lists them.
 pub fn available() -> Vec<&'static str> {
     let mut v = vec!["flex"];

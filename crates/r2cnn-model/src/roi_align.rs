@@ -126,7 +126,10 @@ impl RoiAlign {
     /// `features: [1, C, H, W]`, `boxes`: R boxes in image pixels `→ [R, C, out_h, out_w]`
     pub fn forward_grid_sample(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
         let [n, c, h, w] = features.dims();
-        assert_eq!(n, 1, "RoiAlign::forward takes one image's features");
+        assert_eq!(
+            n, 1,
+            "RoiAlign::forward_grid_sample takes one image's features"
+        );
         let r = boxes.len();
         let sr = self.sampling_ratio.max(1);
         let (gh, gw) = (self.out_h * sr, self.out_w * sr);

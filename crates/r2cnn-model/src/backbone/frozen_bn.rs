@@ -81,12 +81,11 @@ impl FrozenBatchNorm2d {
     /// # Shapes
     /// `[N, Cin, H, W] → [N, C, H', W']`
     pub fn forward_after(&self, conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-        let PaddingConfig2d::Explicit(top, left, bottom, right) = conv.padding else {
+        let (&PaddingConfig2d::Explicit(top, left, bottom, right), 0) =
+            (&conv.padding, self.groups)
+        else {
             return self.forward(conv.forward(x));
         };
-        if self.groups > 0 {
-            return self.forward(conv.forward(x));
-        }
         let (scale, shift) = self.scale_shift();
         let cout = scale.dims()[0];
         let weight = conv.weight.val() * scale.clone().reshape([cout, 1, 1, 1]);
