@@ -15,6 +15,21 @@ pub fn threads() -> usize {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
+/// The crate features this build of the model was compiled with (`x86-v4` and the optional
+/// backends), for benchmark reports.
+pub fn features() -> Vec<&'static str> {
+    [
+        (cfg!(feature = "x86-v4"), "x86-v4"),
+        (cfg!(feature = "ndarray"), "ndarray"),
+        (cfg!(feature = "tch"), "tch"),
+        (cfg!(feature = "cuda"), "cuda"),
+        (cfg!(feature = "wgpu"), "wgpu"),
+    ]
+    .into_iter()
+    .filter_map(|(on, name)| on.then_some(name))
+    .collect()
+}
+
 /// The backends this build knows, in the order `--help` lists them.
 pub fn available() -> Vec<&'static str> {
     let mut v = vec!["flex"];

@@ -9,6 +9,7 @@
 //! - [`backbone`]: ResNet-18/34/50/101 up to `layer3` (C4), frozen BN, torchvision weights;
 //! - [`anchors`], [`box_coder`], [`matcher`], [`sampler`]: torchvision's detection utilities;
 //! - [`rpn`]: head, proposal selection, anchor targets;
+//! - [`conv`]: convolution as one matrix product over im2col columns (trainable layers);
 //! - [`roi_align`], [`roi_heads`]: multi-pooled triple-task head and its targets;
 //! - [`loss`]: loss functions and the named [`Losses`];
 //! - [`model`]: [`R2cnn`] with `forward_train` and `forward_infer`.
@@ -17,6 +18,7 @@ pub mod anchors;
 pub mod backbone;
 pub mod backend;
 pub mod box_coder;
+pub mod conv;
 pub mod input;
 pub mod loss;
 pub mod matcher;

@@ -5,6 +5,7 @@
 //! - [`run`]: the loop (SGD, logging to `metrics.jsonl`, validation, checkpoints, resume);
 //! - [`parallel`]: data-parallel steps over several devices (`--devices 0,1`);
 //! - [`predict`]: inference on original images (test transform there and back);
+//! - [`sgd`]: PyTorch's SGD update (momentum, dampening, weight decay), lean on memory;
 //! - [`checkpoint`]: the checkpoint file (atomic, checksummed).
 
 pub mod checkpoint;
@@ -13,3 +14,4 @@ pub mod data;
 pub mod parallel;
 pub mod predict;
 pub mod run;
+pub mod sgd;

@@ -12,9 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use burn::optim::decay::WeightDecayConfig;
-use burn::optim::momentum::MomentumConfig;
-use burn::optim::{GradientsParams, SgdConfig};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::Bytes;
@@ -35,6 +33,7 @@ use crate::config::TrainConfig;
 use crate::data::FoldData;
 use crate::parallel::{shard_ranges, sharded_gradients};
 use crate::predict::predict_image;
+use crate::sgd::SgdSettings;
 
 /// How to run.
 #[derive(Debug, Clone)]
@@ -354,15 +353,11 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
             );
         }
     }
-    let sgd = SgdConfig::new()
-        .with_momentum(Some(MomentumConfig {
-            momentum: cfg.optim.momentum,
-            dampening: cfg.optim.dampening,
-            nesterov: false,
-        }))
-        .with_weight_decay((cfg.optim.weight_decay > 0.0).then_some(WeightDecayConfig {
-            penalty: cfg.optim.weight_decay as f32,
-        }));
+    let sgd = SgdSettings {
+        momentum: cfg.optim.momentum,
+        dampening: cfg.optim.dampening,
+        weight_decay: cfg.optim.weight_decay,
+    };
     let mut optim = sgd.init();
     let mut progress = Progress {
         epoch: 0,

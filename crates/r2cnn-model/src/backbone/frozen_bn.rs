@@ -1,9 +1,6 @@
 use burn::module::Param;
-use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
-use burn::tensor::module::conv2d;
-use burn::tensor::ops::ConvOptions;
 
 /// Batch normalisation with fixed statistics and affine parameters, as torchvision's
 /// `FrozenBatchNorm2d` (detection models train with 1–2 images per batch, far too few for
@@ -75,17 +72,15 @@ impl FrozenBatchNorm2d {
     /// convolution: `conv(x; w·scale) + (b·scale + shift)`. The fold costs one product over
     /// the (small) weights instead of a product and a sum over the (large) output, in the
     /// forward and again in the backward pass; the weights still get their gradient through
-    /// the product. Group norm (statistics of the output) and padding other than explicit
-    /// fall back to the two steps.
+    /// the product. Group norm (statistics of the output) falls back to the two steps. The
+    /// convolution itself is [`crate::conv::forward_with`].
     ///
     /// # Shapes
     /// `[N, Cin, H, W] → [N, C, H', W']`
     pub fn forward_after(&self, conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-        let (&PaddingConfig2d::Explicit(top, left, bottom, right), 0) =
-            (&conv.padding, self.groups)
-        else {
-            return self.forward(conv.forward(x));
-        };
+        if self.groups > 0 {
+            return self.forward(crate::conv::forward(conv, x));
+        }
         let (scale, shift) = self.scale_shift();
         let cout = scale.dims()[0];
         let weight = conv.weight.val() * scale.clone().reshape([cout, 1, 1, 1]);
@@ -93,13 +88,7 @@ impl FrozenBatchNorm2d {
             Some(b) => b.val() * scale + shift,
             None => shift,
         };
-        let options = ConvOptions::new_with_padding(
-            conv.stride,
-            [(top, bottom), (left, right)],
-            conv.dilation,
-            conv.groups,
-        );
-        conv2d(x, weight, Some(bias), options)
+        crate::conv::forward_with(conv, x, weight, Some(bias))
     }
 
     /// # Shapes
@@ -128,46 +117,52 @@ mod tests {
 
     #[test]
     fn folding_into_the_convolution_changes_nothing() {
-        // A strided, padded 3x3 convolution (with a bias) followed by frozen BN with
-        // non-trivial statistics: folded and two-step give the same output and the same
-        // weight gradient.
+        // A strided, padded 3x3 convolution and a strided 1x1 (with a bias) followed by
+        // frozen BN with non-trivial statistics: folded and two-step give the same output
+        // and the same weight gradient.
+        use burn::nn::PaddingConfig2d;
         use burn::nn::conv::Conv2dConfig;
         let device = Device::flex().autodiff();
         let mut rng = grasp_geom::rng::SplitMix64::new(4);
         let mut random = |n: usize, lo: f64, hi: f64| -> Vec<f32> {
             (0..n).map(|_| rng.uniform(lo, hi) as f32).collect()
         };
-        let conv = Conv2dConfig::new([3, 4], [3, 3])
-            .with_stride([2, 2])
-            .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
-            .init(&device);
-        let mut bn = FrozenBatchNorm2d::new(4, &device);
-        let t1 =
-            |v: Vec<f32>| Param::from_tensor(Tensor::from_data(TensorData::new(v, [4]), &device));
-        bn.weight = t1(random(4, 0.5, 2.0)).set_require_grad(false);
-        bn.bias = t1(random(4, -1.0, 1.0)).set_require_grad(false);
-        bn.running_mean = t1(random(4, -1.0, 1.0)).set_require_grad(false);
-        bn.running_var = t1(random(4, 0.2, 3.0)).set_require_grad(false);
-        let x = Tensor::<4>::from_data(
-            TensorData::new(random(2 * 3 * 9 * 7, -1.0, 1.0), [2, 3, 9, 7]),
-            &device,
-        );
-        let run = |folded: bool| {
-            let y = if folded {
-                bn.forward_after(&conv, x.clone())
-            } else {
-                bn.forward(conv.forward(x.clone()))
+        // 3x3 goes through Burn's conv2d, 1x1 through crate::conv's columns.
+        for k in [3, 1] {
+            let p = k / 2;
+            let conv = Conv2dConfig::new([3, 4], [k, k])
+                .with_stride([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+                .init(&device);
+            let mut bn = FrozenBatchNorm2d::new(4, &device);
+            let t1 = |v: Vec<f32>| {
+                Param::from_tensor(Tensor::from_data(TensorData::new(v, [4]), &device))
             };
-            let grads = (y.clone() * y.clone()).sum().backward();
-            let g = conv.weight.val().grad(&grads).unwrap();
-            let v = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
-            (y.dims(), v(y), v(g))
-        };
-        let (dims, y, g) = run(true);
-        let (want_dims, want_y, want_g) = run(false);
-        assert_eq!(dims, want_dims);
-        for (a, b) in y.iter().zip(&want_y).chain(g.iter().zip(&want_g)) {
-            assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+            bn.weight = t1(random(4, 0.5, 2.0)).set_require_grad(false);
+            bn.bias = t1(random(4, -1.0, 1.0)).set_require_grad(false);
+            bn.running_mean = t1(random(4, -1.0, 1.0)).set_require_grad(false);
+            bn.running_var = t1(random(4, 0.2, 3.0)).set_require_grad(false);
+            let x = Tensor::<4>::from_data(
+                TensorData::new(random(2 * 3 * 9 * 7, -1.0, 1.0), [2, 3, 9, 7]),
+                &device,
+            );
+            let run = |folded: bool| {
+                let y = if folded {
+                    bn.forward_after(&conv, x.clone())
+                } else {
+                    bn.forward(conv.forward(x.clone()))
+                };
+                let grads = (y.clone() * y.clone()).sum().backward();
+                let g = conv.weight.val().grad(&grads).unwrap();
+                let v = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+                (y.dims(), v(y), v(g))
+            };
+            let (dims, y, g) = run(true);
+            let (want_dims, want_y, want_g) = run(false);
+            assert_eq!(dims, want_dims);
+            for (a, b) in y.iter().zip(&want_y).chain(g.iter().zip(&want_g)) {
+                assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+            }
         }
     }
 

@@ -115,13 +115,11 @@ impl RpnHead {
     /// `[N, C, H, W] → objectness [N, H·W·A], deltas [N, H·W·A, 4]`
     pub fn forward(&self, features: Tensor<4>) -> RpnOutput {
         let [n, _, h, w] = features.dims();
-        let t = relu(self.conv.forward(features));
-        let logits = self.cls_logits.forward(t.clone()); // [N, A, H, W]
+        let t = relu(crate::conv::forward(&self.conv, features));
+        let logits = crate::conv::forward(&self.cls_logits, t.clone()); // [N, A, H, W]
         let a = logits.dims()[1];
         let objectness = logits.permute([0, 2, 3, 1]).reshape([n, h * w * a]);
-        let deltas = self
-            .bbox_pred
-            .forward(t) // [N, A·4, H, W]
+        let deltas = crate::conv::forward(&self.bbox_pred, t) // [N, A·4, H, W]
             .reshape([n, a, 4, h, w])
             .permute([0, 3, 4, 1, 2])
             .reshape([n, h * w * a, 4]);

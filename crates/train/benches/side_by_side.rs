@@ -3,7 +3,7 @@
 //! both and prints the table.
 //!
 //! ```text
-//! cargo bench -p r2cnn-model --bench side_by_side -- --task infer|train [--batch N]
+//! cargo bench -p train --bench side_by_side -- --task infer|train [--batch N]
 //!     [--threads T] [--warmup W] [--reps R] [--size 512] [--data DIR] [--seed S] [--json]
 //! ```
 //!
@@ -12,8 +12,10 @@
 //! - `train`: one step on the autodiff device: `forward_train`, backward of the summed
 //!   losses, SGD step (lr 0.001, momentum 0.9, dampening 0, weight decay 0.0005).
 //!
-//! The optimiser is Burn's own SGD (`SgdConfig` with PyTorch's dampening 0), built and
-//! stepped exactly as `crates/train/src/run.rs` does.
+//! The optimiser is the one `crates/train/src/run.rs` trains with (`train::sgd`, PyTorch's
+//! update); `--sgd burn` takes Burn's own `SgdConfig` (same settings, dampening 0) instead,
+//! for comparison. The JSON line also carries the peak RSS of each stage of the last
+//! training step (forward, backward, optimiser).
 //!
 //! Input: images `pcd0100`, `pcd0101`, … of the embedded synthetic data (or `--data`) through
 //! the test transform (centre crop 320, resize to `--size`), with their positive rectangles.
@@ -26,12 +28,13 @@
 //! `/proc/self/status`.
 
 use std::hint::black_box;
+
 use std::path::PathBuf;
 use std::time::Instant;
 
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::momentum::MomentumConfig;
-use burn::optim::{GradientsParams, SgdConfig};
+use burn::optim::{GradientsParams, ModuleOptimizer, SgdConfig};
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use cornell_data::augment::TestTransform;
@@ -41,9 +44,10 @@ use grasp_geom::rng::SplitMix64;
 use r2cnn_model::input::images_to_tensor;
 use r2cnn_model::{R2cnn, R2cnnConfig};
 use serde_json::{Value, json};
+use train::sgd::SgdSettings;
 
 const USAGE: &str = "usage: side_by_side --task infer|train [--batch N] [--threads T] \
-[--warmup W] [--reps R] [--size PX] [--data DIR] [--seed S] [--json]\n       \
+[--warmup W] [--reps R] [--size PX] [--data DIR] [--seed S] [--sgd ours|burn] [--json]\n       \
 side_by_side --save-weights FILE [--seed S]";
 
 #[derive(Debug)]
@@ -58,6 +62,7 @@ struct Args {
     seed: u64,
     json: bool,
     save_weights: Option<PathBuf>,
+    burn_sgd: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -72,6 +77,7 @@ fn parse_args() -> Result<Args, String> {
         seed: 0,
         json: false,
         save_weights: None,
+        burn_sgd: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -90,6 +96,13 @@ fn parse_args() -> Result<Args, String> {
             "--seed" => a.seed = num(&flag, value()?)?,
             "--data" => a.data = Some(PathBuf::from(value()?)),
             "--json" => a.json = true,
+            "--sgd" => {
+                a.burn_sgd = match value()?.as_str() {
+                    "ours" => false,
+                    "burn" => true,
+                    v => return Err(format!("--sgd is ours or burn, got `{v}`")),
+                }
+            }
             "--save-weights" => a.save_weights = Some(PathBuf::from(value()?)),
             // `cargo bench` passes `--bench` to harness-less benches.
             "--bench" => {}
@@ -162,20 +175,22 @@ fn peak_rss_mib() -> f64 {
     status_mib("VmHWM:")
 }
 
-fn features() -> Vec<&'static str> {
-    let mut v = Vec::new();
-    for (on, name) in [
-        (cfg!(feature = "x86-v4"), "x86-v4"),
-        (cfg!(feature = "ndarray"), "ndarray"),
-        (cfg!(feature = "tch"), "tch"),
-        (cfg!(feature = "cuda"), "cuda"),
-        (cfg!(feature = "wgpu"), "wgpu"),
-    ] {
-        if on {
-            v.push(name);
-        }
-    }
-    v
+/// The largest of the per-stage peaks recorded in `extra` (NaN when there are none).
+fn stage_peaks_max(extra: &serde_json::Map<String, Value>) -> f64 {
+    extra
+        .get("stage_peak_rss_mib")
+        .and_then(Value::as_object)
+        .map_or(f64::NAN, |m| {
+            m.values()
+                .filter_map(Value::as_f64)
+                .fold(f64::NAN, f64::max)
+        })
+}
+
+/// Resets the peak RSS (`VmHWM`) to the current RSS (Linux: "5" into `clear_refs`); false
+/// where the kernel does not allow it.
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
 /// `Σ (i + 1) · byte_i` over the RGB bytes, as the peer computes it.
@@ -244,6 +259,8 @@ fn main() {
     let targets: Vec<Vec<GraspRect>> = inputs.iter().map(|(_, t)| t.clone()).collect();
 
     let baseline_rss = status_mib("VmRSS:");
+    // The peak RSS before the per-stage measurement of a training run resets it.
+    let mut earlier_peak = f64::NAN;
     let plain = Device::flex();
     let mut times = Vec::with_capacity(args.reps);
     let mut extra = serde_json::Map::new();
@@ -277,27 +294,60 @@ fn main() {
     } else {
         let device = plain.clone().autodiff();
         let mut model = init_model(&plain, &device, args.seed);
-        let mut optim = SgdConfig::new()
-            .with_momentum(Some(MomentumConfig {
-                momentum: 0.9,
+        let (momentum, weight_decay) = (0.9, 0.0005);
+        let mut optim: ModuleOptimizer = if args.burn_sgd {
+            SgdConfig::new()
+                .with_momentum(Some(MomentumConfig {
+                    momentum,
+                    dampening: 0.0,
+                    nesterov: false,
+                }))
+                .with_weight_decay(Some(WeightDecayConfig {
+                    penalty: weight_decay as f32,
+                }))
+                .init()
+        } else {
+            SgdSettings {
+                momentum,
                 dampening: 0.0,
-                nesterov: false,
-            }))
-            .with_weight_decay(Some(WeightDecayConfig { penalty: 0.0005 }))
-            .init();
+                weight_decay,
+            }
+            .init()
+        };
+        extra.insert(
+            "sgd".into(),
+            json!(if args.burn_sgd { "burn" } else { "ours" }),
+        );
         let x = images_to_tensor(&images, &device);
         let mut values = Vec::new();
         let mut split: Vec<[f64; 3]> = Vec::new();
+        let mut stage_peaks = [f64::NAN; 3];
         for k in 0..args.warmup + args.reps {
+            // The last repetition also records the peak RSS of each stage (the peak so far is
+            // kept first: resetting forgets it).
+            let last = k + 1 == args.warmup + args.reps;
+            if last {
+                earlier_peak = peak_rss_mib();
+            }
+            let last = last && reset_peak_rss();
+            let mut stage_peak = |i: usize| {
+                if last {
+                    stage_peaks[i] = peak_rss_mib();
+                    reset_peak_rss();
+                }
+            };
             let t = Instant::now();
             let mut rng = SplitMix64::new(args.seed.wrapping_add(k as u64));
             let losses = model.forward_train(x.clone(), &targets, &mut rng);
             // Reading the loss values back ends the (eager) forward pass.
             values = losses.values();
             let t_fwd = t.elapsed().as_secs_f64();
+            stage_peak(0);
             let grads = GradientsParams::from_grads(losses.total().backward(), &model);
             let t_bwd = t.elapsed().as_secs_f64();
+            stage_peak(1);
             model = optim.step(0.001, model, grads);
+            stage_peak(2);
             if k >= args.warmup {
                 let all = t.elapsed().as_secs_f64();
                 times.push(all);
@@ -315,6 +365,13 @@ fn main() {
                 json!({"forward": med(0), "backward": med(1), "optimizer": med(2)}),
             );
         }
+        if stage_peaks.iter().all(|p| p.is_finite()) {
+            extra.insert(
+                "stage_peak_rss_mib".into(),
+                json!({"forward": r(stage_peaks[0], 1), "backward": r(stage_peaks[1], 1),
+                       "optimizer": r(stage_peaks[2], 1)}),
+            );
+        }
         let total: f64 = values.iter().map(|(_, v)| v).sum();
         extra.insert("loss".into(), json!(r(total, 5)));
         let by_name: serde_json::Map<String, Value> = values
@@ -326,6 +383,9 @@ fn main() {
 
     let mut sorted = times.clone();
     sorted.sort_by(f64::total_cmp);
+    let peak_rss = stage_peaks_max(&extra)
+        .max(peak_rss_mib())
+        .max(earlier_peak);
     let mut rec = json!({
         "side": "burn",
         "task": args.task,
@@ -338,11 +398,11 @@ fn main() {
         "median_s": r(median(&sorted), 6),
         "min_s": r(sorted[0], 6),
         "max_s": r(sorted[sorted.len() - 1], 6),
-        "peak_rss_mib": r(peak_rss_mib(), 1),
+        "peak_rss_mib": r(peak_rss, 1),
         "baseline_rss_mib": r(baseline_rss, 1),
         "weights": format!("seed-{}", args.seed),
         "backend": "flex",
-        "features": features(),
+        "features": r2cnn_model::backend::features(),
         "cpu": cpu_model(),
         "input_checksums": images.iter().copied().map(checksum).collect::<Vec<_>>(),
         "ground_truths": targets.iter().map(Vec::len).collect::<Vec<_>>(),
@@ -363,8 +423,8 @@ fn main() {
             sorted[sorted.len() - 1],
             args.reps,
             args.warmup,
-            peak_rss_mib(),
-            features()
+            peak_rss,
+            r2cnn_model::backend::features()
         );
     }
 }

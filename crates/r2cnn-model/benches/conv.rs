@@ -1,0 +1,123 @@
+//! Burn's `conv2d` against [`r2cnn_model::conv::conv2d_columns`] (im2col by slices + one
+//! matrix product) on the convolutions of ResNet-50 C4 and the RPN at 512 px, batch 1.
+//!
+//! `cargo bench -p r2cnn-model --bench conv [-- RUNS]` prints, per layer shape, the median
+//! and min of RUNS timed runs (default 7, after 2 warm-up runs) of the forward pass alone and
+//! of forward + backward (gradients of input and weight), and the ratio columns / conv2d.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use burn::prelude::*;
+use burn::tensor::module::conv2d;
+use burn::tensor::ops::ConvOptions;
+use burn::tensor::{Distribution, TensorData};
+use grasp_geom::rng::SplitMix64;
+use r2cnn_model::conv::conv2d_columns;
+
+fn time(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
+    for _ in 0..2 {
+        f();
+    }
+    let mut t: Vec<f64> = (0..runs)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    (t[runs / 2], t[0])
+}
+
+fn main() {
+    let runs: usize = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(7);
+    let threads = r2cnn_model::backend::threads();
+    println!("conv2d vs conv2d_columns, backend flex, {threads} threads, {runs} runs, batch 1");
+    // (name, C_in, C_out, kernel, input side, stride, padding)
+    let cases: [(&str, usize, usize, usize, usize, usize, usize); 9] = [
+        ("stem 7x7 3->64 /2 @512", 3, 64, 7, 512, 2, 3),
+        ("layer1 3x3 64->64 @128", 64, 64, 3, 128, 1, 1),
+        ("layer1 1x1 256->64 @128", 256, 64, 1, 128, 1, 0),
+        ("layer2 3x3 128->128 @64", 128, 128, 3, 64, 1, 1),
+        ("layer2 1x1 512->128 @64", 512, 128, 1, 64, 1, 0),
+        ("layer3 3x3 256->256 @32", 256, 256, 3, 32, 1, 1),
+        ("layer3 1x1 1024->256 @32", 1024, 256, 1, 32, 1, 0),
+        ("layer3 down 1x1 512->1024 /2 @64", 512, 1024, 1, 64, 2, 0),
+        ("rpn 3x3 1024->1024 @32", 1024, 1024, 3, 32, 1, 1),
+    ];
+    let mut rng = SplitMix64::new(3);
+    println!(
+        "  {:<34} {:>9} {:>9} {:>6}   {:>9} {:>9} {:>6}",
+        "layer", "fwd conv", "fwd cols", "ratio", "f+b conv", "f+b cols", "ratio"
+    );
+    for (name, c, o, k, side, stride, pad) in cases {
+        let v: Vec<f32> = (0..c * side * side)
+            .map(|_| rng.uniform(-1.0, 1.0) as f32)
+            .collect();
+        let run = |train: bool, columns: bool| {
+            let device = if train {
+                Device::flex().autodiff()
+            } else {
+                Device::flex()
+            };
+            let w = Tensor::<4>::random([o, c, k, k], Distribution::Normal(0.0, 0.05), &device);
+            let b = Tensor::<1>::zeros([o], &device);
+            time(runs, || {
+                let mut x =
+                    Tensor::<4>::from_data(TensorData::new(v.clone(), [1, c, side, side]), &device);
+                let mut w = w.clone();
+                if train {
+                    x = x.require_grad();
+                    w = w.require_grad();
+                }
+                let y = if columns {
+                    conv2d_columns(x.clone(), w.clone(), Some(b.clone()), [stride; 2], [pad; 2])
+                } else {
+                    conv2d(
+                        x.clone(),
+                        w.clone(),
+                        Some(b.clone()),
+                        ConvOptions::new([stride; 2], [pad; 2], [1, 1], 1),
+                    )
+                };
+                if train {
+                    let g = y.sum().backward();
+                    black_box((x.grad(&g), w.grad(&g)));
+                } else {
+                    black_box(y.into_data());
+                }
+            })
+        };
+        let (fc, _) = run(false, false);
+        let (fm, _) = run(false, true);
+        let (tc, _) = run(true, false);
+        let (tm, _) = run(true, true);
+        println!(
+            "  {name:<34} {fc:>9.4} {fm:>9.4} {:>6.2}   {tc:>9.4} {tm:>9.4} {:>6.2}",
+            fm / fc,
+            tm / tc
+        );
+    }
+    println!("  (seconds, medians; ratio = columns / conv2d)");
+    // The matrix products underneath (flex's gemm), for comparison with other libraries'.
+    let device = Device::flex();
+    println!("  matmul [M,K]x[K,N]:");
+    for [m, k, n] in [
+        [1024usize, 9216, 1024],
+        [256, 1024, 1024],
+        [1024, 256, 1024],
+        [256, 2304, 1024],
+    ] {
+        let a = Tensor::<2>::random([m, k], Distribution::Normal(0.0, 1.0), &device);
+        let b = Tensor::<2>::random([k, n], Distribution::Normal(0.0, 1.0), &device);
+        let (t, _) = time(runs, || {
+            black_box(a.clone().matmul(b.clone()).into_data());
+        });
+        let gflops = 2.0 * (m * k * n) as f64 / t / 1e9;
+        println!("    {m:>5} x {k:>5} x {n:>5}  {t:>9.4} s  {gflops:>6.1} GFLOP/s");
+    }
+}

@@ -1,0 +1,207 @@
+//! Convolution as one matrix product over explicitly built columns (im2col), for the
+//! convolutions of the network whose weights train.
+//!
+//! Why not `burn::tensor::module::conv2d`: Burn's default backward pass computes the weight
+//! gradient as *another convolution* whose kernel is the output gradient (batch and channel
+//! axes swapped). On flex that becomes `C_in` separate products with only `kh·kw` rows each
+//! (for a 1x1 convolution: `C_in` matrix–vector products), which is most of the backward
+//! time of the network. Written as `W · cols(x)` with `cols` made of slices, the autodiff
+//! graph holds a matrix product (whose backward is two well-shaped products) and slices
+//! (whose backward scatters the gradient back), and every backend runs it.
+//!
+//! A 1x1 convolution needs no columns at all: `x` itself (strided when the stride is not 1)
+//! is the `[C_in, H·W]` matrix.
+
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::prelude::*;
+use burn::tensor::Slice;
+use burn::tensor::module::conv2d;
+use burn::tensor::ops::{ConvOptions, PadMode};
+
+/// Output channels from which a convolution with a kernel larger than 1x1 goes through
+/// [`conv2d_columns`]. The columns cost one copy of `C·KH·KW` values per output position and
+/// the product `2·C_out` operations per copied value, so narrow layers gain nothing: measured
+/// with `benches/conv.rs` (flex, 2 threads, 512 px input), the 64-channel 3x3 convolutions of
+/// `layer1` and the stem are 2-3x slower as columns, the 128-channel `layer2` ones equal in
+/// training and 1.6x slower at inference, the 256-channel `layer3` ones 0.75x in training
+/// (forward equal) and the RPN's 1024-channel one 0.67x (forward 0.87x). 1x1 convolutions
+/// copy nothing and always gain (training 0.2-0.55x; the strided ones 0.42x at inference).
+pub const COLUMNS_FROM_CHANNELS: usize = 256;
+
+/// `conv.forward(x)` with the layer's own weight and bias.
+pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    forward_with(
+        conv,
+        x,
+        conv.weight.val(),
+        conv.bias.as_ref().map(|b| b.val()),
+    )
+}
+
+/// The convolution `conv` describes (stride, padding, dilation, groups) with `weight` and
+/// `bias` in place of the layer's own (a frozen batch norm folded in, say): through
+/// [`conv2d_columns`] for 1x1 kernels and for layers of at least [`COLUMNS_FROM_CHANNELS`]
+/// output channels, through Burn's `conv2d` otherwise and for what the columns do not cover
+/// (groups, dilation, asymmetric or non-explicit padding).
+pub fn forward_with(
+    conv: &Conv2d,
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+) -> Tensor<4> {
+    let [cout, _, kh, kw] = weight.dims();
+    let padding = match conv.padding {
+        PaddingConfig2d::Explicit(top, left, bottom, right) => (top, left, bottom, right),
+        PaddingConfig2d::Valid => (0, 0, 0, 0),
+        _ => return conv.forward(x),
+    };
+    let (top, left, bottom, right) = padding;
+    let plain = conv.groups == 1 && conv.dilation == [1, 1] && top == bottom && left == right;
+    if plain && ((kh, kw) == (1, 1) || cout >= COLUMNS_FROM_CHANNELS) {
+        return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
+    }
+    let options = ConvOptions::new_with_padding(
+        conv.stride,
+        [(top, bottom), (left, right)],
+        conv.dilation,
+        conv.groups,
+    );
+    conv2d(x, weight, bias, options)
+}
+
+/// `conv2d(x, weight, bias)` with `stride` and symmetric zero `padding`, groups 1, dilation 1.
+///
+/// # Shapes
+/// `x: [N, C, H, W]`, `weight: [O, C, KH, KW]`, `bias: [O]` → `[N, O, H', W']` with
+/// `H' = (H + 2·pad − KH) / stride + 1` (same for W).
+pub fn conv2d_columns(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    stride: [usize; 2],
+    padding: [usize; 2],
+) -> Tensor<4> {
+    let [n, c, h, w] = x.dims();
+    let [o, ci, kh, kw] = weight.dims();
+    assert_eq!(
+        c, ci,
+        "conv2d_columns: input has {c} channels, weight expects {ci}"
+    );
+    let (hp, wp) = (h + 2 * padding[0], w + 2 * padding[1]);
+    assert!(
+        hp >= kh && wp >= kw,
+        "conv2d_columns: kernel {kh}x{kw} larger than padded input {hp}x{wp}"
+    );
+    let ho = (hp - kh) / stride[0] + 1;
+    let wo = (wp - kw) / stride[1] + 1;
+    let x = if padding == [0, 0] {
+        x
+    } else {
+        x.pad(
+            [(padding[0], padding[0]), (padding[1], padding[1])],
+            PadMode::Constant(0.0),
+        )
+    };
+    // The window of kernel tap (i, j): rows i, i+s, …, i+s·(H'−1) (same for columns).
+    let tap = |x: Tensor<4>, i: usize, j: usize| -> Tensor<4> {
+        if stride == [1, 1] && (ho, wo) == (hp, wp) {
+            return x;
+        }
+        let rows = Slice::with_step(
+            i as isize,
+            Some((i + stride[0] * (ho - 1) + 1) as isize),
+            stride[0] as isize,
+        );
+        let cols = Slice::with_step(
+            j as isize,
+            Some((j + stride[1] * (wo - 1) + 1) as isize),
+            stride[1] as isize,
+        );
+        x.slice([Slice::from(0..n), Slice::from(0..c), rows, cols])
+    };
+    let columns: Tensor<3> = if kh == 1 && kw == 1 {
+        tap(x, 0, 0).reshape([n, c, ho * wo])
+    } else {
+        let taps: Vec<Tensor<4>> = (0..kh)
+            .flat_map(|i| (0..kw).map(move |j| (i, j)))
+            .map(|(i, j)| tap(x.clone(), i, j))
+            .collect();
+        // [N, C, KH·KW, H', W']: the row order (c, i, j) of the flattened weight.
+        Tensor::stack::<5>(taps, 2).reshape([n, c * kh * kw, ho * wo])
+    };
+    let mut y = weight.reshape([1, o, c * kh * kw]).matmul(columns);
+    if let Some(b) = bias {
+        y = y + b.reshape([1, o, 1]);
+    }
+    y.reshape([n, o, ho, wo])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::nn::conv::Conv2dConfig;
+    use burn::tensor::{Distribution, Tolerance};
+
+    fn check(n: usize, c: usize, o: usize, k: usize, side: usize, stride: usize, pad: usize) {
+        let device = Device::flex().autodiff();
+        let x = Tensor::<4>::random([n, c, side, side], Distribution::Normal(0.0, 1.0), &device)
+            .require_grad();
+        let w = Tensor::<4>::random([o, c, k, k], Distribution::Normal(0.0, 0.3), &device)
+            .require_grad();
+        let b = Tensor::<1>::random([o], Distribution::Normal(0.0, 1.0), &device).require_grad();
+        // Burn's own convolution is the reference.
+        let expected = conv2d(
+            x.clone(),
+            w.clone(),
+            Some(b.clone()),
+            ConvOptions::new([stride; 2], [pad; 2], [1, 1], 1),
+        );
+        let got = conv2d_columns(x.clone(), w.clone(), Some(b.clone()), [stride; 2], [pad; 2]);
+        assert_eq!(got.dims(), expected.dims());
+        got.to_data()
+            .assert_approx_eq::<f32>(&expected.to_data(), Tolerance::rel_abs(1e-4, 1e-4));
+        // Gradients of a weighted sum (weights that differ per element, so a permuted
+        // output would not pass).
+        let probe = Tensor::<4>::random(got.dims(), Distribution::Normal(0.0, 1.0), &device);
+        let g_got = (got * probe.clone()).sum().backward();
+        let g_exp = (expected * probe).sum().backward();
+        for (name, t) in [("x", &x), ("weight", &w)] {
+            let a = t.grad(&g_got).unwrap();
+            let e = t.grad(&g_exp).unwrap();
+            assert_eq!(a.dims(), e.dims(), "{name}");
+            a.to_data()
+                .assert_approx_eq::<f32>(&e.to_data(), Tolerance::rel_abs(1e-4, 1e-3));
+        }
+        let (a, e) = (b.grad(&g_got).unwrap(), b.grad(&g_exp).unwrap());
+        a.to_data()
+            .assert_approx_eq::<f32>(&e.to_data(), Tolerance::rel_abs(1e-4, 1e-3));
+    }
+
+    #[test]
+    fn matches_burns_convolution_values_and_gradients() {
+        // 1x1 (stride 1 and 2), 3x3 padded (stride 1 and 2), 7x7 stride 2 (the stem),
+        // odd sizes so strided windows end short of the border, batch 2.
+        check(2, 5, 7, 1, 9, 1, 0);
+        check(1, 6, 4, 1, 9, 2, 0);
+        check(2, 4, 6, 3, 8, 1, 1);
+        check(1, 3, 5, 3, 9, 2, 1);
+        check(1, 3, 4, 7, 15, 2, 3);
+    }
+
+    #[test]
+    fn layers_take_the_path_their_shape_calls_for_and_agree_with_burn() {
+        let device = Device::flex();
+        let x = Tensor::<4>::random([1, 8, 10, 10], Distribution::Normal(0.0, 1.0), &device);
+        for (k, cout, stride) in [(1, 4, 2), (3, 4, 1), (3, COLUMNS_FROM_CHANNELS, 2)] {
+            let conv = Conv2dConfig::new([8, cout], [k, k])
+                .with_stride([stride, stride])
+                .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
+                .init(&device);
+            forward(&conv, x.clone()).to_data().assert_approx_eq::<f32>(
+                &conv.forward(x.clone()).to_data(),
+                Tolerance::rel_abs(1e-4, 1e-4),
+            );
+        }
+    }
+}
