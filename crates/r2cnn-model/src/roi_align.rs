@@ -11,12 +11,14 @@
 //! `Wy` holds the averaged interpolation weights of the bin's sample rows (at most
 //! `2·sampling_ratio` non-zeros) and likewise `Wx`. The weights are built on the host from
 //! the box coordinates, and the pooling is two matrix products (`Wy·F`, then `·Wxᵀ` per box),
-//! whose backward passes are matrix products too. [`RoiAlign::forward_grid_sample`] is the
-//! direct formulation on Burn's `grid_sample_2d`, kept as the reference the tests compare
-//! against. `benches/roi_align.rs` (flex, 2 threads, the three poolings): 300 proposals on a
-//! 256-channel 32x32 map 0.17 s vs 0.35 s; forward + backward of 128 RoIs 0.12 s vs 1.85 s —
-//! under autodiff Burn's generic `grid_sample_2d` is element-wise gathers and scatters with
-//! an integer index per channel and sample.
+//! whose backward passes are matrix products too. Outside autodiff (inference) the products
+//! run on each box's window of the map only (`pool_windowed`).
+//! [`RoiAlign::forward_grid_sample`] is the direct formulation on Burn's `grid_sample_2d`,
+//! kept as the reference the tests compare against. `benches/roi_align.rs` (flex, 2 threads,
+//! the three poolings): 300 proposals on a 256-channel 32x32 map 0.17 s vs 0.35 s (windowed:
+//! 0.096 s); forward + backward of 128 RoIs 0.12 s vs 1.85 s — under autodiff Burn's generic
+//! `grid_sample_2d` is element-wise gathers and scatters with an integer index per channel
+//! and sample.
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -39,15 +41,27 @@ pub struct RoiAlign {
     pub sampling_ratio: usize,
 }
 
-/// Adds to `m` (`[bins, size]`, row-major) the interpolation weights along one axis of a box
-/// starting at `start` with length `len` (feature units): row `i` averages the linear
-/// interpolation weights of the `sr` sample positions of bin `i`, clamped to `[0, size − 1]`
-/// in index space (a continuous coordinate `u` is index `u − 0.5`).
-fn axis_weights(start: f64, len: f64, bins: usize, size: usize, sr: usize, m: &mut [f32]) {
+/// Adds to `m` (`[bins, win]`, row-major) the interpolation weights along one axis of a box
+/// starting at `start` with length `len` (feature units), over the map cells
+/// `lo..lo + win` of an axis of `size` cells: row `i` averages the linear interpolation
+/// weights of the `sr` sample positions of bin `i`, clamped to `[0, size − 1]` in index space
+/// (a continuous coordinate `u` is index `u − 0.5`). The window must hold every cell the box
+/// touches ([`window`]); the whole axis is `lo = 0, win = size`.
+#[allow(clippy::too_many_arguments)]
+fn axis_weights(
+    start: f64,
+    len: f64,
+    bins: usize,
+    size: usize,
+    sr: usize,
+    lo_cell: usize,
+    win: usize,
+    m: &mut [f32],
+) {
     let bin = len / bins as f64;
     let top = (size - 1) as f64;
     for i in 0..bins {
-        let row = &mut m[i * size..(i + 1) * size];
+        let row = &mut m[i * win..(i + 1) * win];
         for s in 0..sr {
             let u = start + (i as f64 + (s as f64 + 0.5) / sr as f64) * bin;
             let v = (u - 0.5).clamp(0.0, top);
@@ -55,10 +69,28 @@ fn axis_weights(start: f64, len: f64, bins: usize, size: usize, sr: usize, m: &m
             let frac = v - lo;
             let lo = lo as usize;
             let hi = (lo + 1).min(size - 1);
-            row[lo] += ((1.0 - frac) / sr as f64) as f32;
-            row[hi] += (frac / sr as f64) as f32;
+            row[lo - lo_cell] += ((1.0 - frac) / sr as f64) as f32;
+            row[hi - lo_cell] += (frac / sr as f64) as f32;
         }
     }
+}
+
+/// The cells `(first, count)` along an axis of `size` cells that the samples of a box from
+/// `start` to `start + len` (feature units) can touch: every sample lies inside the box, so
+/// its index `u − 0.5` lies in `[start − 0.5, start + len − 0.5]`, clamped to the map.
+fn window(start: f64, len: f64, size: usize) -> (usize, usize) {
+    let top = (size - 1) as f64;
+    let first = (start - 0.5).clamp(0.0, top).floor() as usize;
+    let last = ((start + len - 0.5).clamp(0.0, top).floor() as usize + 1).min(size - 1);
+    (first, last - first + 1)
+}
+
+/// The window length boxes are grouped by: `count` rounded up to an even number, at most
+/// the axis. Fewer groups means fewer (larger) products, coarser rounding more cells per box:
+/// `benches/roi_align.rs` (300 boxes) took 0.099 s exact, 0.096 s even, 0.117 s at multiples
+/// of 4 and 0.16 s at multiples of 8.
+fn window_class(count: usize, size: usize) -> usize {
+    count.div_ceil(2).saturating_mul(2).min(size)
 }
 
 impl RoiAlign {
@@ -71,6 +103,9 @@ impl RoiAlign {
         assert_eq!(n, 1, "RoiAlign::forward takes one image's features");
         if boxes.is_empty() {
             return Tensor::zeros([0, c, self.out_h, self.out_w], &features.device());
+        }
+        if !features.is_tracked() {
+            return self.pool_windowed(features, boxes);
         }
         if self.out_h > self.out_w {
             // The first product costs R·out_h·H·C·W: contract the axis with fewer bins first,
@@ -103,8 +138,26 @@ impl RoiAlign {
         for (k, b) in boxes.iter().enumerate() {
             let (y0, x0) = (b.y1 * s, b.x1 * s);
             let (bh, bw) = (b.height() * s, b.width() * s);
-            axis_weights(y0, bh, ph, h, sr, &mut wy[k * ph * h..(k + 1) * ph * h]);
-            axis_weights(x0, bw, pw, w, sr, &mut wx[k * pw * w..(k + 1) * pw * w]);
+            axis_weights(
+                y0,
+                bh,
+                ph,
+                h,
+                sr,
+                0,
+                h,
+                &mut wy[k * ph * h..(k + 1) * ph * h],
+            );
+            axis_weights(
+                x0,
+                bw,
+                pw,
+                w,
+                sr,
+                0,
+                w,
+                &mut wx[k * pw * w..(k + 1) * pw * w],
+            );
         }
         let wy = Tensor::<2>::from_data(TensorData::new(wy, [r * ph, h]), &device);
         let wx = Tensor::<3>::from_data(TensorData::new(wx, [r, pw, w]), &device);
@@ -117,6 +170,89 @@ impl RoiAlign {
         rows.matmul(wx.swap_dims(1, 2))
             .reshape([r, ph, c, pw])
             .swap_dims(1, 2)
+    }
+
+    /// The separable pooling on each box's window of the map instead of the whole map, for
+    /// features outside an autodiff graph (inference). Boxes are grouped by window size
+    /// ([`window_class`]); a group's windows are cut out of the map and stacked, and the two
+    /// products run on them. A box covering a few cells of a 32x32 map then costs a few
+    /// cells, not 32² (`benches/roi_align.rs`). Under autodiff the cut-outs would each
+    /// scatter a map-sized gradient back, so training keeps the whole-map products.
+    /// Same shapes as [`RoiAlign::forward`].
+    fn pool_windowed(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
+        let [_, c, h, w] = features.dims();
+        let (ph, pw) = (self.out_h, self.out_w);
+        let sr = self.sampling_ratio.max(1);
+        let s = self.spatial_scale;
+        let device = features.device();
+        // [H, C, W], so that a window's rows are the rows of the first product.
+        let f = features.reshape([c, h, w]).swap_dims(0, 1);
+        // (row window, column window) per box, grouped by (row class, column class).
+        let mut groups: std::collections::BTreeMap<(usize, usize), Vec<usize>> = Default::default();
+        let mut windows = Vec::with_capacity(boxes.len());
+        for (k, b) in boxes.iter().enumerate() {
+            let (ry, ny) = window(b.y1 * s, b.height() * s, h);
+            let (rx, nx) = window(b.x1 * s, b.width() * s, w);
+            let (hy, wx) = (window_class(ny, h), window_class(nx, w));
+            // Grown windows stay inside the map.
+            windows.push((ry.min(h - hy), rx.min(w - wx)));
+            groups.entry((hy, wx)).or_default().push(k);
+        }
+        let mut parts = Vec::with_capacity(groups.len());
+        let mut order = Vec::with_capacity(boxes.len());
+        for (&(hy, wx), members) in &groups {
+            let rg = members.len();
+            let mut wy = vec![0f32; rg * ph * hy];
+            let mut wxt = vec![0f32; rg * pw * wx];
+            let mut crops = Vec::with_capacity(rg);
+            for (g, &k) in members.iter().enumerate() {
+                let b = &boxes[k];
+                let (y_lo, x_lo) = windows[k];
+                let (y0, x0) = (b.y1 * s, b.x1 * s);
+                let (bh, bw) = (b.height() * s, b.width() * s);
+                axis_weights(
+                    y0,
+                    bh,
+                    ph,
+                    h,
+                    sr,
+                    y_lo,
+                    hy,
+                    &mut wy[g * ph * hy..][..ph * hy],
+                );
+                axis_weights(
+                    x0,
+                    bw,
+                    pw,
+                    w,
+                    sr,
+                    x_lo,
+                    wx,
+                    &mut wxt[g * pw * wx..][..pw * wx],
+                );
+                crops.push(f.clone().slice([y_lo..y_lo + hy, 0..c, x_lo..x_lo + wx]));
+                order.push(k);
+            }
+            let wy = Tensor::<3>::from_data(TensorData::new(wy, [rg, ph, hy]), &device);
+            let wxt = Tensor::<3>::from_data(TensorData::new(wxt, [rg, pw, wx]), &device);
+            // [rg, hy, C·wx] → Wy· = [rg, ph, C·wx] = [rg, ph·C, wx] → ·Wxᵀ = [rg, ph·C, pw].
+            let crops = Tensor::stack::<4>(crops, 0).reshape([rg, hy, c * wx]);
+            let rows = wy.matmul(crops).reshape([rg, ph * c, wx]);
+            parts.push(
+                rows.matmul(wxt.swap_dims(1, 2))
+                    .reshape([rg, ph, c, pw])
+                    .swap_dims(1, 2),
+            );
+        }
+        let pooled = Tensor::cat(parts, 0);
+        // Back to the boxes' order: output k is row position[k] of the grouped result.
+        let mut position = vec![0i64; boxes.len()];
+        for (i, &k) in order.iter().enumerate() {
+            position[k] = i as i64;
+        }
+        let position =
+            Tensor::<1, Int>::from_data(TensorData::new(position, [boxes.len()]), &device);
+        pooled.select(0, position)
     }
 
     /// The same pooling on Burn's `grid_sample_2d` (the direct formulation; the reference
@@ -279,6 +415,59 @@ mod tests {
                         "{oh}x{ow} sr {sr} {what}: max difference {worst}"
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn windowed_pooling_equals_the_whole_map_products() {
+        // Inference pools each box's window (boxes grouped by window size, then put back in
+        // order); it must give what the whole-map products give: random boxes from one cell
+        // to larger than the map, some across or outside the edges, every shape and ratio.
+        let (c, h, w) = (6, 20, 27);
+        let mut rng = grasp_geom::rng::SplitMix64::new(5);
+        let v: Vec<f32> = (0..c * h * w)
+            .map(|_| rng.uniform(-1.0, 1.0) as f32)
+            .collect();
+        let f = Tensor::<4>::from_data(TensorData::new(v, [1, c, h, w]), &Device::flex());
+        let boxes: Vec<AxisBox> = (0..60)
+            .map(|_| {
+                let (bw, bh) = (rng.uniform(4.0, 500.0), rng.uniform(4.0, 380.0));
+                let (x, y) = (rng.uniform(-60.0, 440.0), rng.uniform(-60.0, 330.0));
+                AxisBox::new(x, y, x + bw, y + bh)
+            })
+            .collect();
+        let mut classes = std::collections::BTreeSet::new();
+        for b in &boxes {
+            let s = 1.0 / 16.0;
+            let (_, ny) = window(b.y1 * s, b.height() * s, h);
+            let (_, nx) = window(b.x1 * s, b.width() * s, w);
+            classes.insert((window_class(ny, h), window_class(nx, w)));
+        }
+        assert!(
+            classes.len() > 5,
+            "the boxes should fall into several groups"
+        );
+        for (oh, ow) in [(7, 7), (3, 11), (11, 3), (2, 5)] {
+            for sr in [1, 2, 3] {
+                let align = RoiAlign {
+                    out_h: oh,
+                    out_w: ow,
+                    spatial_scale: 1.0 / 16.0,
+                    sampling_ratio: sr,
+                };
+                let a = align.pool_windowed(f.clone(), &boxes);
+                let b = align.pool_rows_first(f.clone(), &boxes);
+                assert_eq!(a.dims(), [boxes.len(), c, oh, ow]);
+                assert_eq!(a.dims(), b.dims());
+                let a: Vec<f32> = a.into_data().try_to_vec().unwrap();
+                let b: Vec<f32> = b.into_data().try_to_vec().unwrap();
+                let worst = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f32::max);
+                assert!(worst < 1e-5, "{oh}x{ow} sr {sr}: max difference {worst}");
             }
         }
     }
