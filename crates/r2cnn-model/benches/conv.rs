@@ -5,36 +5,20 @@
 //! and min of RUNS timed runs (default 7, after 2 warm-up runs) of the forward pass alone and
 //! of forward + backward (gradients of input and weight), and the ratio columns / conv2d.
 
+mod common;
+
 use std::hint::black_box;
-use std::time::Instant;
 
 use burn::prelude::*;
 use burn::tensor::module::conv2d;
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Distribution, TensorData};
+use common::{runs_arg, time};
 use grasp_geom::rng::SplitMix64;
 use r2cnn_model::conv::conv2d_columns;
 
-fn time(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
-    for _ in 0..2 {
-        f();
-    }
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64()
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    (t[runs / 2], t[0])
-}
-
 fn main() {
-    let runs: usize = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(7);
+    let runs = runs_arg(7);
     let threads = r2cnn_model::backend::threads();
     println!("conv2d vs conv2d_columns, backend flex, {threads} threads, {runs} runs, batch 1");
     // (name, C_in, C_out, kernel, input side, stride, padding)

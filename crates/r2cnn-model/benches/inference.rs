@@ -6,17 +6,15 @@
 //! run, the backend and the thread count. Weights are random: latency does not depend on them
 //! (except through the number of detections, which NMS bounds).
 
-use std::time::Instant;
+mod common;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
+use common::{median, runs_arg, sorted_times};
 use r2cnn_model::{R2cnnConfig, StageTimes};
 
 fn main() {
-    let runs: usize = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(7);
+    let runs = runs_arg(7);
     let device = Device::flex();
     device.seed(0);
     let model = R2cnnConfig::new().init(&device);
@@ -25,18 +23,9 @@ fn main() {
         .collect();
     let image = Tensor::<4>::from_data(TensorData::new(v, [1, 3, 512, 512]), &device);
     let threads = r2cnn_model::backend::threads();
-    for _ in 0..2 {
-        model.forward_infer(image.clone());
-    }
-    let mut times: Vec<f64> = (0..runs)
-        .map(|_| {
-            let t = Instant::now();
-            let dets = model.forward_infer(image.clone());
-            std::hint::black_box(dets);
-            t.elapsed().as_secs_f64()
-        })
-        .collect();
-    times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let times = sorted_times(runs, || {
+        std::hint::black_box(model.forward_infer(image.clone()));
+    });
     // Per stage: medians over the timed runs of forward_infer_timed.
     let stages: Vec<StageTimes> = (0..runs)
         .map(|_| model.forward_infer_timed(image.clone()).1)
@@ -44,16 +33,16 @@ fn main() {
     let med = |f: fn(&StageTimes) -> f64| {
         let mut v: Vec<f64> = stages.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        median(&v)
     };
     println!("R2CNN inference, 1x3x512x512, ResNet-50 C4, backend flex, {threads} threads");
     println!(
         "  median {:.3} s   min {:.3} s   max {:.3} s   ({runs} runs, 2 warm-up)",
-        times[runs / 2],
+        median(&times),
         times[0],
         times[runs - 1]
     );
-    let total = times[runs / 2];
+    let total = median(&times);
     println!("  per stage (medians):");
     for (name, f) in [
         (

@@ -10,11 +10,13 @@
 //! - training, the small CPU setting (ResNet-18, 320 px, 64 channels): 32 RoIs, forward +
 //!   backward.
 
+mod common;
+
 use std::hint::black_box;
-use std::time::Instant;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
+use common::{runs_arg, time};
 use grasp_geom::AxisBox;
 use grasp_geom::rng::SplitMix64;
 use r2cnn_model::roi_align::RoiAlign;
@@ -52,26 +54,8 @@ fn pool(features: &Tensor<4>, boxes: &[AxisBox], direct: bool) -> Tensor<2> {
     Tensor::cat(parts, 1)
 }
 
-fn time(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
-    for _ in 0..2 {
-        f();
-    }
-    let mut t: Vec<f64> = (0..runs)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64()
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    (t[runs / 2], t[0])
-}
-
 fn main() {
-    let runs: usize = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(9);
+    let runs = runs_arg(9);
     let threads = r2cnn_model::backend::threads();
     println!(
         "RoIAlign x3 (7x7, 3x11, 11x3, sampling 2), backend flex, {threads} threads, {runs} runs"

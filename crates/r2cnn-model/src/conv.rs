@@ -11,6 +11,14 @@
 //!
 //! A 1x1 convolution needs no columns at all: `x` itself (strided when the stride is not 1)
 //! is the `[C_in, H·W]` matrix.
+//!
+//! NB, memory: for a kernel larger than 1x1 the autodiff graph keeps the columns (`KH·KW`
+//! times the input) for the weight gradient, where Burn's `conv2d` keeps the input: ResNet-50
+//! at 512 px holds about 94 MB more per training image (layer3's six 3x3 convolutions and the
+//! RPN's), measured as 46 MiB (batch 1) and 130 MiB (batch 2) of peak RSS, for 0.29 / 0.34 s
+//! less per step. A custom autodiff op through Burn's `#[backend_extension]` (forward and
+//! input gradient by flex's own kernels, the weight gradient as one product over columns
+//! rebuilt during the backward pass) would keep only the input; not written.
 
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;

@@ -126,36 +126,54 @@ impl RoiAlign {
         self.pool_rows_first(features, boxes)
     }
 
+    /// Fills the row weights `[out_h, rows]` and column weights `[out_w, cols]` of box `b`
+    /// over the map cells `first..first + count` of each axis (`window = [(first, count)
+    /// of rows, (first, count) of columns]`) of a map of `size = [H, W]` cells.
+    fn box_weights(
+        &self,
+        b: &AxisBox,
+        size: [usize; 2],
+        window: [(usize, usize); 2],
+        wy: &mut [f32],
+        wx: &mut [f32],
+    ) {
+        let (s, sr) = (self.spatial_scale, self.sampling_ratio.max(1));
+        let [(y_lo, hy), (x_lo, wxn)] = window;
+        axis_weights(
+            b.y1 * s,
+            b.height() * s,
+            self.out_h,
+            size[0],
+            sr,
+            y_lo,
+            hy,
+            wy,
+        );
+        axis_weights(
+            b.x1 * s,
+            b.width() * s,
+            self.out_w,
+            size[1],
+            sr,
+            x_lo,
+            wxn,
+            wx,
+        );
+    }
+
     /// The separable pooling, contracting rows (H) first. Same shapes as [`RoiAlign::forward`].
     fn pool_rows_first(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
         let [_, c, h, w] = features.dims();
         let (ph, pw, r) = (self.out_h, self.out_w, boxes.len());
-        let sr = self.sampling_ratio.max(1);
-        let s = self.spatial_scale;
         let device = features.device();
         let mut wy = vec![0f32; r * ph * h];
         let mut wx = vec![0f32; r * pw * w];
         for (k, b) in boxes.iter().enumerate() {
-            let (y0, x0) = (b.y1 * s, b.x1 * s);
-            let (bh, bw) = (b.height() * s, b.width() * s);
-            axis_weights(
-                y0,
-                bh,
-                ph,
-                h,
-                sr,
-                0,
-                h,
+            self.box_weights(
+                b,
+                [h, w],
+                [(0, h), (0, w)],
                 &mut wy[k * ph * h..(k + 1) * ph * h],
-            );
-            axis_weights(
-                x0,
-                bw,
-                pw,
-                w,
-                sr,
-                0,
-                w,
                 &mut wx[k * pw * w..(k + 1) * pw * w],
             );
         }
@@ -182,7 +200,6 @@ impl RoiAlign {
     fn pool_windowed(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
         let [_, c, h, w] = features.dims();
         let (ph, pw) = (self.out_h, self.out_w);
-        let sr = self.sampling_ratio.max(1);
         let s = self.spatial_scale;
         let device = features.device();
         // [H, C, W], so that a window's rows are the rows of the first product.
@@ -206,28 +223,12 @@ impl RoiAlign {
             let mut wxt = vec![0f32; rg * pw * wx];
             let mut crops = Vec::with_capacity(rg);
             for (g, &k) in members.iter().enumerate() {
-                let b = &boxes[k];
                 let (y_lo, x_lo) = windows[k];
-                let (y0, x0) = (b.y1 * s, b.x1 * s);
-                let (bh, bw) = (b.height() * s, b.width() * s);
-                axis_weights(
-                    y0,
-                    bh,
-                    ph,
-                    h,
-                    sr,
-                    y_lo,
-                    hy,
+                self.box_weights(
+                    &boxes[k],
+                    [h, w],
+                    [(y_lo, hy), (x_lo, wx)],
                     &mut wy[g * ph * hy..][..ph * hy],
-                );
-                axis_weights(
-                    x0,
-                    bw,
-                    pw,
-                    w,
-                    sr,
-                    x_lo,
-                    wx,
                     &mut wxt[g * pw * wx..][..pw * wx],
                 );
                 crops.push(f.clone().slice([y_lo..y_lo + hy, 0..c, x_lo..x_lo + wx]));
@@ -326,6 +327,21 @@ mod tests {
         Tensor::from_data(TensorData::new(v, [1, c, h, w]), &Device::flex())
     }
 
+    /// The network's three shapes and an odd one, each at sampling ratios 1–3 (stride 16).
+    fn every_setting() -> Vec<RoiAlign> {
+        [(7, 7), (3, 11), (11, 3), (2, 5)]
+            .into_iter()
+            .flat_map(|(out_h, out_w)| {
+                (1..=3).map(move |sampling_ratio| RoiAlign {
+                    out_h,
+                    out_w,
+                    spatial_scale: 1.0 / 16.0,
+                    sampling_ratio,
+                })
+            })
+            .collect()
+    }
+
     #[test]
     fn pools_a_linear_ramp_exactly() {
         // Bilinear sampling of a linear function is exact, and so is the bin average: the bin
@@ -375,46 +391,38 @@ mod tests {
             AxisBox::new(150.0, 3.0, 151.0, 9.0),
             AxisBox::new(33.3, 47.1, 129.9, 90.2),
         ];
-        for (oh, ow) in [(7, 7), (3, 11), (11, 3), (2, 5)] {
-            for sr in [1, 2, 3] {
-                let align = RoiAlign {
-                    out_h: oh,
-                    out_w: ow,
-                    spatial_scale: 1.0 / 16.0,
-                    sampling_ratio: sr,
+        for align in every_setting() {
+            let (oh, ow, sr) = (align.out_h, align.out_w, align.sampling_ratio);
+            let run = |direct: bool| {
+                let f = Tensor::<4>::from_data(TensorData::new(v.clone(), [1, c, h, w]), &device)
+                    .require_grad();
+                let out = if direct {
+                    align.forward_grid_sample(f.clone(), &boxes)
+                } else {
+                    align.forward(f.clone(), &boxes)
                 };
-                let run = |direct: bool| {
-                    let f =
-                        Tensor::<4>::from_data(TensorData::new(v.clone(), [1, c, h, w]), &device)
-                            .require_grad();
-                    let out = if direct {
-                        align.forward_grid_sample(f.clone(), &boxes)
-                    } else {
-                        align.forward(f.clone(), &boxes)
-                    };
-                    let n = out.dims().iter().product::<usize>();
-                    let weights: Vec<f32> = (0..n).map(|i| (i as f32).sin()).collect();
-                    let weights = Tensor::<1>::from_data(TensorData::new(weights, [n]), &device)
-                        .reshape(out.dims());
-                    let grads = (out.clone() * weights).sum().backward();
-                    let grad = f.grad(&grads).expect("features get a gradient");
-                    let vals = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
-                    (out.dims(), vals(out), vals(grad))
-                };
-                let (dims, out, grad) = run(false);
-                let (want_dims, want_out, want_grad) = run(true);
-                assert_eq!(dims, want_dims);
-                for (what, a, b) in [("values", &out, &want_out), ("gradient", &grad, &want_grad)] {
-                    let worst = a
-                        .iter()
-                        .zip(b)
-                        .map(|(x, y)| (x - y).abs())
-                        .fold(0.0, f32::max);
-                    assert!(
-                        worst < 1e-5,
-                        "{oh}x{ow} sr {sr} {what}: max difference {worst}"
-                    );
-                }
+                let n = out.dims().iter().product::<usize>();
+                let weights: Vec<f32> = (0..n).map(|i| (i as f32).sin()).collect();
+                let weights = Tensor::<1>::from_data(TensorData::new(weights, [n]), &device)
+                    .reshape(out.dims());
+                let grads = (out.clone() * weights).sum().backward();
+                let grad = f.grad(&grads).expect("features get a gradient");
+                let vals = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
+                (out.dims(), vals(out), vals(grad))
+            };
+            let (dims, out, grad) = run(false);
+            let (want_dims, want_out, want_grad) = run(true);
+            assert_eq!(dims, want_dims);
+            for (what, a, b) in [("values", &out, &want_out), ("gradient", &grad, &want_grad)] {
+                let worst = a
+                    .iter()
+                    .zip(b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f32::max);
+                assert!(
+                    worst < 1e-5,
+                    "{oh}x{ow} sr {sr} {what}: max difference {worst}"
+                );
             }
         }
     }
@@ -448,27 +456,20 @@ mod tests {
             classes.len() > 5,
             "the boxes should fall into several groups"
         );
-        for (oh, ow) in [(7, 7), (3, 11), (11, 3), (2, 5)] {
-            for sr in [1, 2, 3] {
-                let align = RoiAlign {
-                    out_h: oh,
-                    out_w: ow,
-                    spatial_scale: 1.0 / 16.0,
-                    sampling_ratio: sr,
-                };
-                let a = align.pool_windowed(f.clone(), &boxes);
-                let b = align.pool_rows_first(f.clone(), &boxes);
-                assert_eq!(a.dims(), [boxes.len(), c, oh, ow]);
-                assert_eq!(a.dims(), b.dims());
-                let a: Vec<f32> = a.into_data().try_to_vec().unwrap();
-                let b: Vec<f32> = b.into_data().try_to_vec().unwrap();
-                let worst = a
-                    .iter()
-                    .zip(&b)
-                    .map(|(x, y)| (x - y).abs())
-                    .fold(0.0, f32::max);
-                assert!(worst < 1e-5, "{oh}x{ow} sr {sr}: max difference {worst}");
-            }
+        for align in every_setting() {
+            let (oh, ow, sr) = (align.out_h, align.out_w, align.sampling_ratio);
+            let a = align.pool_windowed(f.clone(), &boxes);
+            let b = align.pool_rows_first(f.clone(), &boxes);
+            assert_eq!(a.dims(), [boxes.len(), c, oh, ow]);
+            assert_eq!(a.dims(), b.dims());
+            let a: Vec<f32> = a.into_data().try_to_vec().unwrap();
+            let b: Vec<f32> = b.into_data().try_to_vec().unwrap();
+            let worst = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f32::max);
+            assert!(worst < 1e-5, "{oh}x{ow} sr {sr}: max difference {worst}");
         }
     }
 
