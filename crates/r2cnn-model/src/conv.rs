@@ -51,7 +51,7 @@ pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 /// `bias` in place of the layer's own (a frozen batch norm folded in, say): through
 /// [`conv2d_columns`] for 1x1 kernels and for layers of at least [`COLUMNS_FROM_CHANNELS`]
 /// output channels, through Burn's `conv2d` otherwise and for what the columns do not cover
-/// (groups, dilation, asymmetric or non-explicit padding).
+/// (groups, dilation, asymmetric padding).
 pub fn forward_with(
     conv: &Conv2d,
     x: Tensor<4>,
@@ -59,12 +59,8 @@ pub fn forward_with(
     bias: Option<Tensor<1>>,
 ) -> Tensor<4> {
     let [cout, _, kh, kw] = weight.dims();
-    let padding = match conv.padding {
-        PaddingConfig2d::Explicit(top, left, bottom, right) => (top, left, bottom, right),
-        PaddingConfig2d::Valid => (0, 0, 0, 0),
-        _ => return conv.forward(x),
-    };
-    let (top, left, bottom, right) = padding;
+    let [_, _, h, w] = x.dims();
+    let ((top, bottom), (left, right)) = padding_pairs(conv, h, w);
     let plain = conv.groups == 1 && conv.dilation == [1, 1] && top == bottom && left == right;
     if plain && ((kh, kw) == (1, 1) || cout >= COLUMNS_FROM_CHANNELS) {
         return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
@@ -76,6 +72,27 @@ pub fn forward_with(
         conv.groups,
     );
     conv2d(x, weight, bias, options)
+}
+
+/// The padding `conv` applies to an `h x w` input, `((top, bottom), (left, right))`, resolved
+/// as Burn's `Conv2d::forward` resolves it (its resolver is private to burn-nn): `Same` pads
+/// `(⌈size / stride⌉ − 1)·stride + kernel − size` cells in all, the smaller half first.
+fn padding_pairs(conv: &Conv2d, h: usize, w: usize) -> ((usize, usize), (usize, usize)) {
+    let same = |size: usize, kernel: usize, stride: usize| {
+        let total = match size.div_ceil(stride) {
+            0 => 0,
+            out => ((out - 1) * stride + kernel).saturating_sub(size),
+        };
+        (total / 2, total - total / 2)
+    };
+    match conv.padding {
+        PaddingConfig2d::Valid => ((0, 0), (0, 0)),
+        PaddingConfig2d::Same => (
+            same(h, conv.kernel_size[0], conv.stride[0]),
+            same(w, conv.kernel_size[1], conv.stride[1]),
+        ),
+        PaddingConfig2d::Explicit(top, left, bottom, right) => ((top, bottom), (left, right)),
+    }
 }
 
 /// `conv2d(x, weight, bias)` with `stride` and symmetric zero `padding`, groups 1, dilation 1.
@@ -199,17 +216,42 @@ mod tests {
 
     #[test]
     fn layers_take_the_path_their_shape_calls_for_and_agree_with_burn() {
+        // Columns (1x1; >= COLUMNS_FROM_CHANNELS outputs) and conv2d (narrow 3x3, even
+        // kernels' asymmetric `Same` padding), under every padding config Burn has.
         let device = Device::flex();
-        let x = Tensor::<4>::random([1, 8, 10, 10], Distribution::Normal(0.0, 1.0), &device);
-        for (k, cout, stride) in [(1, 4, 2), (3, 4, 1), (3, COLUMNS_FROM_CHANNELS, 2)] {
+        let x = Tensor::<4>::random([1, 8, 10, 11], Distribution::Normal(0.0, 1.0), &device);
+        for (k, cout, stride, padding) in [
+            (1, 4, 2, PaddingConfig2d::Explicit(0, 0, 0, 0)),
+            (3, 4, 1, PaddingConfig2d::Explicit(1, 1, 1, 1)),
+            (
+                3,
+                COLUMNS_FROM_CHANNELS,
+                2,
+                PaddingConfig2d::Explicit(1, 1, 1, 1),
+            ),
+            (3, COLUMNS_FROM_CHANNELS, 1, PaddingConfig2d::Same),
+            (2, 4, 1, PaddingConfig2d::Same),
+            (3, 4, 2, PaddingConfig2d::Valid),
+        ] {
             let conv = Conv2dConfig::new([8, cout], [k, k])
                 .with_stride([stride, stride])
-                .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
+                .with_padding(padding.clone())
                 .init(&device);
-            forward(&conv, x.clone()).to_data().assert_approx_eq::<f32>(
-                &conv.forward(x.clone()).to_data(),
-                Tolerance::rel_abs(1e-4, 1e-4),
+            let want = conv.forward(x.clone());
+            let got = forward(&conv, x.clone());
+            assert_eq!(got.dims(), want.dims(), "{k}x{k} /{stride} {padding:?}");
+            got.to_data()
+                .assert_approx_eq::<f32>(&want.to_data(), Tolerance::rel_abs(1e-4, 1e-4));
+            // Weights passed in (a folded batch norm) are the ones used, whatever the padding.
+            let doubled = forward_with(
+                &conv,
+                x.clone(),
+                conv.weight.val() * 2.0,
+                conv.bias.as_ref().map(|b| b.val() * 2.0),
             );
+            doubled
+                .to_data()
+                .assert_approx_eq::<f32>(&(want * 2.0).to_data(), Tolerance::rel_abs(1e-4, 1e-4));
         }
     }
 }

@@ -43,19 +43,17 @@ pub struct RoiAlign {
 
 /// Adds to `m` (`[bins, win]`, row-major) the interpolation weights along one axis of a box
 /// starting at `start` with length `len` (feature units), over the map cells
-/// `lo..lo + win` of an axis of `size` cells: row `i` averages the linear interpolation
-/// weights of the `sr` sample positions of bin `i`, clamped to `[0, size − 1]` in index space
-/// (a continuous coordinate `u` is index `u − 0.5`). The window must hold every cell the box
-/// touches ([`window`]); the whole axis is `lo = 0, win = size`.
-#[allow(clippy::too_many_arguments)]
+/// `lo_cell..lo_cell + win` (`cells = (lo_cell, win)`) of an axis of `size` cells: row `i`
+/// averages the linear interpolation weights of the `sr` sample positions of bin `i`,
+/// clamped to `[0, size − 1]` in index space (a continuous coordinate `u` is index `u − 0.5`).
+/// The cells must hold every cell the box touches ([`window`]); the whole axis is `(0, size)`.
 fn axis_weights(
     start: f64,
     len: f64,
     bins: usize,
     size: usize,
     sr: usize,
-    lo_cell: usize,
-    win: usize,
+    (lo_cell, win): (usize, usize),
     m: &mut [f32],
 ) {
     let bin = len / bins as f64;
@@ -138,27 +136,9 @@ impl RoiAlign {
         wx: &mut [f32],
     ) {
         let (s, sr) = (self.spatial_scale, self.sampling_ratio.max(1));
-        let [(y_lo, hy), (x_lo, wxn)] = window;
-        axis_weights(
-            b.y1 * s,
-            b.height() * s,
-            self.out_h,
-            size[0],
-            sr,
-            y_lo,
-            hy,
-            wy,
-        );
-        axis_weights(
-            b.x1 * s,
-            b.width() * s,
-            self.out_w,
-            size[1],
-            sr,
-            x_lo,
-            wxn,
-            wx,
-        );
+        let [rows, cols] = window;
+        axis_weights(b.y1 * s, b.height() * s, self.out_h, size[0], sr, rows, wy);
+        axis_weights(b.x1 * s, b.width() * s, self.out_w, size[1], sr, cols, wx);
     }
 
     /// The separable pooling, contracting rows (H) first. Same shapes as [`RoiAlign::forward`].

@@ -28,7 +28,6 @@
 //! `/proc/self/status`.
 
 use std::hint::black_box;
-
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -175,18 +174,6 @@ fn peak_rss_mib() -> f64 {
     status_mib("VmHWM:")
 }
 
-/// The largest of the per-stage peaks recorded in `extra` (NaN when there are none).
-fn stage_peaks_max(extra: &serde_json::Map<String, Value>) -> f64 {
-    extra
-        .get("stage_peak_rss_mib")
-        .and_then(Value::as_object)
-        .map_or(f64::NAN, |m| {
-            m.values()
-                .filter_map(Value::as_f64)
-                .fold(f64::NAN, f64::max)
-        })
-}
-
 /// Resets the peak RSS (`VmHWM`) to the current RSS (Linux: "5" into `clear_refs`); false
 /// where the kernel does not allow it.
 fn reset_peak_rss() -> bool {
@@ -259,7 +246,7 @@ fn main() {
     let targets: Vec<Vec<GraspRect>> = inputs.iter().map(|(_, t)| t.clone()).collect();
 
     let baseline_rss = status_mib("VmRSS:");
-    // The peak RSS before the per-stage measurement of a training run resets it.
+    // The peak RSS that the per-stage measurement of a training run resets (kept here).
     let mut earlier_peak = f64::NAN;
     let plain = Device::flex();
     let mut times = Vec::with_capacity(args.reps);
@@ -365,6 +352,8 @@ fn main() {
                 json!({"forward": med(0), "backward": med(1), "optimizer": med(2)}),
             );
         }
+        // The overall peak is the larger of the peak before the last step and its stages'.
+        earlier_peak = stage_peaks.iter().copied().fold(earlier_peak, f64::max);
         if stage_peaks.iter().all(|p| p.is_finite()) {
             extra.insert(
                 "stage_peak_rss_mib".into(),
@@ -383,9 +372,7 @@ fn main() {
 
     let mut sorted = times.clone();
     sorted.sort_by(f64::total_cmp);
-    let peak_rss = stage_peaks_max(&extra)
-        .max(peak_rss_mib())
-        .max(earlier_peak);
+    let peak_rss = peak_rss_mib().max(earlier_peak);
     let mut rec = json!({
         "side": "burn",
         "task": args.task,

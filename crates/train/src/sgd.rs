@@ -12,8 +12,8 @@
 //! the velocity's buffer, then `+ λ·p`), and skips the product by `1 − τ` when τ = 0. On flex,
 //! which writes into an operand it owns alone, a step then needs no memory beyond parameters,
 //! gradients and velocities, where Burn's needs one more parameter-sized buffer at a time
-//! (120 MB for the RoI head's `fc1`, the largest tensor of the network), and makes three
-//! parameter-sized allocations instead of four. The state is recorded under the names Burn's
+//! (120 MB for the RoI head's `fc1`, the largest tensor of the network), and makes two
+//! parameter-sized allocations instead of three. The state is recorded under the names Burn's
 //! `SgdState` uses (`momentum.velocity`), so checkpoints of either load into the other.
 
 use burn::optim::{LearningRate, ModuleOptimizer, Optimizer, RecordState, StateSink, StateSource};
