@@ -1,9 +1,11 @@
 //! Burn's `conv2d` against [`r2cnn_model::conv::conv2d_columns`] (im2col by slices + one
-//! matrix product) on the convolutions of ResNet-50 C4 and the RPN at 512 px, batch 1.
+//! matrix product) and [`r2cnn_model::conv::gemm_conv2d`] (the op with its own backward pass)
+//! on the convolutions of ResNet-50 C4 and the RPN at 512 px, batch 1.
 //!
 //! `cargo bench -p r2cnn-model --bench conv [-- RUNS]` prints, per layer shape, the median
-//! and min of RUNS timed runs (default 7, after 2 warm-up runs) of the forward pass alone and
-//! of forward + backward (gradients of input and weight), and the ratio columns / conv2d.
+//! of RUNS timed runs (default 7, after 2 warm-up runs) of the forward pass alone and of
+//! forward + backward (gradients of input and weight), and the ratios columns / conv2d and
+//! op / conv2d.
 
 mod common;
 
@@ -16,6 +18,7 @@ use burn::tensor::{Distribution, TensorData};
 use common::{runs_arg, time};
 use grasp_geom::rng::SplitMix64;
 use r2cnn_model::conv::conv2d_columns;
+use r2cnn_model::ops::gemm_conv2d;
 
 fn main() {
     let runs = runs_arg(7);
@@ -35,14 +38,23 @@ fn main() {
     ];
     let mut rng = SplitMix64::new(3);
     println!(
-        "  {:<34} {:>9} {:>9} {:>6}   {:>9} {:>9} {:>6}",
-        "layer", "fwd conv", "fwd cols", "ratio", "f+b conv", "f+b cols", "ratio"
+        "  {:<34} {:>9} {:>9} {:>6}   {:>9} {:>9} {:>6} {:>9} {:>6}",
+        "layer",
+        "fwd conv",
+        "fwd cols",
+        "ratio",
+        "f+b conv",
+        "f+b cols",
+        "ratio",
+        "f+b op",
+        "ratio"
     );
     for (name, c, o, k, side, stride, pad) in cases {
         let v: Vec<f32> = (0..c * side * side)
             .map(|_| rng.uniform(-1.0, 1.0) as f32)
             .collect();
-        let run = |train: bool, columns: bool| {
+        // 0: Burn's conv2d, 1: columns, 2: the op.
+        let run = |train: bool, path: u8| {
             let device = if train {
                 Device::flex().autodiff()
             } else {
@@ -58,15 +70,13 @@ fn main() {
                     x = x.require_grad();
                     w = w.require_grad();
                 }
-                let y = if columns {
-                    conv2d_columns(x.clone(), w.clone(), Some(b.clone()), [stride; 2], [pad; 2])
-                } else {
-                    conv2d(
-                        x.clone(),
-                        w.clone(),
-                        Some(b.clone()),
-                        ConvOptions::new([stride; 2], [pad; 2], [1, 1], 1),
-                    )
+                let options = ConvOptions::new([stride; 2], [pad; 2], [1, 1], 1);
+                let y = match path {
+                    0 => conv2d(x.clone(), w.clone(), Some(b.clone()), options),
+                    1 => {
+                        conv2d_columns(x.clone(), w.clone(), Some(b.clone()), [stride; 2], [pad; 2])
+                    }
+                    _ => gemm_conv2d(x.clone(), w.clone(), b.clone(), options),
                 };
                 if train {
                     let g = y.sum().backward();
@@ -76,17 +86,19 @@ fn main() {
                 }
             })
         };
-        let (fc, _) = run(false, false);
-        let (fm, _) = run(false, true);
-        let (tc, _) = run(true, false);
-        let (tm, _) = run(true, true);
+        let (fc, _) = run(false, 0);
+        let (fm, _) = run(false, 1);
+        let (tc, _) = run(true, 0);
+        let (tm, _) = run(true, 1);
+        let (to, _) = run(true, 2);
         println!(
-            "  {name:<34} {fc:>9.4} {fm:>9.4} {:>6.2}   {tc:>9.4} {tm:>9.4} {:>6.2}",
+            "  {name:<34} {fc:>9.4} {fm:>9.4} {:>6.2}   {tc:>9.4} {tm:>9.4} {:>6.2} {to:>9.4} {:>6.2}",
             fm / fc,
-            tm / tc
+            tm / tc,
+            to / tc
         );
     }
-    println!("  (seconds, medians; ratio = columns / conv2d)");
+    println!("  (seconds, medians; ratios to conv2d)");
     // The matrix products underneath (flex's gemm), for comparison with other libraries'.
     let device = Device::flex();
     println!("  matmul [M,K]x[K,N]:");

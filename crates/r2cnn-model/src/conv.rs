@@ -12,13 +12,13 @@
 //! A 1x1 convolution needs no columns at all: `x` itself (strided when the stride is not 1)
 //! is the `[C_in, H·W]` matrix.
 //!
-//! NB, memory: for a kernel larger than 1x1 the autodiff graph keeps the columns (`KH·KW`
-//! times the input) for the weight gradient, where Burn's `conv2d` keeps the input: ResNet-50
-//! at 512 px holds about 94 MB more per training image (layer3's six 3x3 convolutions and the
-//! RPN's), measured as 46 MiB (batch 1) and 130 MiB (batch 2) of peak RSS, for 0.29 / 0.34 s
-//! less per step. A custom autodiff op through Burn's `#[backend_extension]` (forward and
-//! input gradient by flex's own kernels, the weight gradient as one product over columns
-//! rebuilt during the backward pass) would keep only the input; not written.
+//! NB, memory: for a kernel larger than 1x1 the autodiff graph of [`conv2d_columns`] keeps
+//! the columns (`KH·KW` times the input) for the weight gradient, where Burn's `conv2d` keeps
+//! the input: ResNet-50 at 512 px held about 94 MB more per training image (layer3's six 3x3
+//! convolutions and the RPN's), 130 MiB of peak RSS at batch 2. On flex, [`forward_with`]
+//! therefore sends every kernel larger than 1x1 to [`crate::ops::gemm_conv2d`] instead, an op
+//! with its own backward pass that keeps only the input and rebuilds the columns there;
+//! `conv2d_columns` stays the path of the other backends.
 
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
@@ -26,6 +26,8 @@ use burn::prelude::*;
 use burn::tensor::Slice;
 use burn::tensor::module::conv2d;
 use burn::tensor::ops::{ConvOptions, PadMode};
+
+use crate::ops;
 
 /// Output channels from which a convolution with a kernel larger than 1x1 goes through
 /// [`conv2d_columns`]. The columns cost one copy of `C·KH·KW` values per output position and
@@ -49,9 +51,10 @@ pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 
 /// The convolution `conv` describes (stride, padding, dilation, groups) with `weight` and
 /// `bias` in place of the layer's own (a frozen batch norm folded in, say): through
-/// [`conv2d_columns`] for 1x1 kernels and for layers of at least [`COLUMNS_FROM_CHANNELS`]
-/// output channels, through Burn's `conv2d` otherwise and for what the columns do not cover
-/// (groups, dilation, asymmetric padding).
+/// [`conv2d_columns`] for 1x1 kernels; larger kernels through [`crate::ops::gemm_conv2d`] on
+/// flex and, on other backends, through `conv2d_columns` from [`COLUMNS_FROM_CHANNELS`]
+/// output channels; through Burn's `conv2d` otherwise and for what neither covers (groups,
+/// dilation, asymmetric padding).
 pub fn forward_with(
     conv: &Conv2d,
     x: Tensor<4>,
@@ -62,7 +65,7 @@ pub fn forward_with(
     let [_, _, h, w] = x.dims();
     let ((top, bottom), (left, right)) = padding_pairs(conv, h, w);
     let plain = conv.groups == 1 && conv.dilation == [1, 1] && top == bottom && left == right;
-    if plain && ((kh, kw) == (1, 1) || cout >= COLUMNS_FROM_CHANNELS) {
+    if plain && (kh, kw) == (1, 1) {
         return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
     }
     let options = ConvOptions::new_with_padding(
@@ -71,6 +74,13 @@ pub fn forward_with(
         conv.dilation,
         conv.groups,
     );
+    if plain && ops::supported(&x.device()) {
+        let bias = bias.unwrap_or_else(|| Tensor::zeros([cout], &weight.device()));
+        return ops::gemm_conv2d(x, weight, bias, options);
+    }
+    if plain && cout >= COLUMNS_FROM_CHANNELS {
+        return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
+    }
     conv2d(x, weight, bias, options)
 }
 
@@ -168,7 +178,28 @@ mod tests {
     use burn::nn::conv::Conv2dConfig;
     use burn::tensor::{Distribution, Tolerance};
 
-    fn check(n: usize, c: usize, o: usize, k: usize, side: usize, stride: usize, pad: usize) {
+    /// A convolution under test: `(x, weight, bias, stride, padding)`.
+    type ConvFn = fn(Tensor<4>, Tensor<4>, Tensor<1>, usize, usize) -> Tensor<4>;
+
+    fn columns(x: Tensor<4>, w: Tensor<4>, b: Tensor<1>, stride: usize, pad: usize) -> Tensor<4> {
+        conv2d_columns(x, w, Some(b), [stride; 2], [pad; 2])
+    }
+
+    fn gemm_op(x: Tensor<4>, w: Tensor<4>, b: Tensor<1>, stride: usize, pad: usize) -> Tensor<4> {
+        ops::gemm_conv2d(x, w, b, ConvOptions::new([stride; 2], [pad; 2], [1, 1], 1))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn check(
+        conv: ConvFn,
+        n: usize,
+        c: usize,
+        o: usize,
+        k: usize,
+        side: usize,
+        stride: usize,
+        pad: usize,
+    ) {
         let device = Device::flex().autodiff();
         let x = Tensor::<4>::random([n, c, side, side], Distribution::Normal(0.0, 1.0), &device)
             .require_grad();
@@ -182,7 +213,7 @@ mod tests {
             Some(b.clone()),
             ConvOptions::new([stride; 2], [pad; 2], [1, 1], 1),
         );
-        let got = conv2d_columns(x.clone(), w.clone(), Some(b.clone()), [stride; 2], [pad; 2]);
+        let got = conv(x.clone(), w.clone(), b.clone(), stride, pad);
         assert_eq!(got.dims(), expected.dims());
         got.to_data()
             .assert_approx_eq::<f32>(&expected.to_data(), Tolerance::rel_abs(1e-4, 1e-4));
@@ -207,11 +238,57 @@ mod tests {
     fn matches_burns_convolution_values_and_gradients() {
         // 1x1 (stride 1 and 2), 3x3 padded (stride 1 and 2), 7x7 stride 2 (the stem),
         // odd sizes so strided windows end short of the border, batch 2.
-        check(2, 5, 7, 1, 9, 1, 0);
-        check(1, 6, 4, 1, 9, 2, 0);
-        check(2, 4, 6, 3, 8, 1, 1);
-        check(1, 3, 5, 3, 9, 2, 1);
-        check(1, 3, 4, 7, 15, 2, 3);
+        check(columns, 2, 5, 7, 1, 9, 1, 0);
+        check(columns, 1, 6, 4, 1, 9, 2, 0);
+        check(columns, 2, 4, 6, 3, 8, 1, 1);
+        check(columns, 1, 3, 5, 3, 9, 2, 1);
+        check(columns, 1, 3, 4, 7, 15, 2, 3);
+    }
+
+    #[test]
+    fn the_gemm_op_matches_burns_convolution_values_and_gradients() {
+        // Both forward paths (Burn's conv2d below COLUMNS_FROM_CHANNELS outputs, columns at
+        // and above), batch 1 and 2 (the weight gradient sums images), strides 1 and 2,
+        // padded 3x3 and the stem's 7x7.
+        let wide = COLUMNS_FROM_CHANNELS;
+        check(gemm_op, 2, 4, 6, 3, 8, 1, 1);
+        check(gemm_op, 2, 4, wide, 3, 8, 1, 1);
+        check(gemm_op, 1, 3, 5, 3, 9, 2, 1);
+        check(gemm_op, 2, 3, wide, 3, 9, 2, 1);
+        check(gemm_op, 1, 3, 4, 7, 15, 2, 3);
+        check(gemm_op, 2, 5, wide, 1, 6, 1, 0);
+    }
+
+    #[test]
+    fn the_gemm_op_differentiates_only_what_is_tracked() {
+        // A trainable layer after frozen ones (untracked input) and a frozen layer inside a
+        // tracked graph (untracked weight): each gets the gradient Burn's conv2d gives.
+        let device = Device::flex().autodiff();
+        let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+        for (track_x, track_w) in [(false, true), (true, false), (false, false)] {
+            let x = Tensor::<4>::random([2, 3, 6, 7], Distribution::Normal(0.0, 1.0), &device);
+            let w = Tensor::<4>::random([4, 3, 3, 3], Distribution::Normal(0.0, 1.0), &device);
+            let b = Tensor::<1>::zeros([4], &device);
+            let (x, w) = (
+                if track_x { x.require_grad() } else { x },
+                if track_w { w.require_grad() } else { w },
+            );
+            let got = ops::gemm_conv2d(x.clone(), w.clone(), b.clone(), options.clone());
+            let want = conv2d(x.clone(), w.clone(), Some(b), options.clone());
+            got.to_data()
+                .assert_approx_eq::<f32>(&want.to_data(), Tolerance::rel_abs(1e-4, 1e-4));
+            if !(track_x || track_w) {
+                continue;
+            }
+            let (g_got, g_want) = (got.sum().backward(), want.sum().backward());
+            for (tracked, t) in [(track_x, &x), (track_w, &w)] {
+                assert_eq!(t.grad(&g_got).is_some(), tracked);
+                if let (Some(a), Some(e)) = (t.grad(&g_got), t.grad(&g_want)) {
+                    a.to_data()
+                        .assert_approx_eq::<f32>(&e.to_data(), Tolerance::rel_abs(1e-4, 1e-3));
+                }
+            }
+        }
     }
 
     #[test]

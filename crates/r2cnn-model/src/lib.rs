@@ -10,6 +10,7 @@
 //! - [`anchors`], [`box_coder`], [`matcher`], [`sampler`]: torchvision's detection utilities;
 //! - [`rpn`]: head, proposal selection, anchor targets;
 //! - [`conv`]: convolution as one matrix product over im2col columns (trainable layers);
+//! - [`ops`]: a convolution and a ReLU as Burn backend ops with leaner backward passes;
 //! - [`roi_align`], [`roi_heads`]: multi-pooled triple-task head and its targets;
 //! - [`loss`]: loss functions and the named [`Losses`];
 //! - [`model`]: [`R2cnn`] with `forward_train` and `forward_infer`.
@@ -23,6 +24,7 @@ pub mod input;
 pub mod loss;
 pub mod matcher;
 pub mod model;
+pub mod ops;
 pub mod roi_align;
 pub mod roi_heads;
 pub mod rpn;

@@ -10,10 +10,10 @@
 
 mod targets;
 
+use crate::ops::relu;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 use grasp_geom::AxisBox;
 
 use crate::roi_align::RoiAlign;

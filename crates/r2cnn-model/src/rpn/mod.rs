@@ -9,12 +9,12 @@
 
 mod targets;
 
+use crate::ops::relu;
 use burn::module::Param;
 use burn::nn::Initializer;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 use grasp_geom::AxisBox;
 
 use crate::box_coder::AxisBoxCoder;

@@ -1,0 +1,180 @@
+//! Two Burn backend ops with their own backward passes (Burn's `#[backend_extension]`), both
+//! about what training keeps alive between the forward and the backward pass:
+//!
+//! - [`gemm_conv2d`]: a convolution whose backward pass keeps only its input and weight and
+//!   computes the weight gradient as one product per image over im2col columns rebuilt from
+//!   that input (`gemm_conv`);
+//! - [`relu`]: a ReLU whose backward pass keeps its *output*. Burn's ReLU keeps its input,
+//!   which nothing else needs — the next layer keeps the output — so every rectified tensor
+//!   of a trainable layer was held twice until its gradient was computed; and the input,
+//!   no longer shared, can be rectified in place.
+//!
+//! Only flex implements them (`Flex` and `Autodiff<Flex>`); the wrappers send tensors of other
+//! backends to Burn's own `relu` / the composed [`crate::conv::conv2d_columns`] (see
+//! [`crate::conv::forward_with`]).
+
+mod gemm_conv;
+
+use burn::backend::autodiff::Autodiff;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend, Dispatch, DispatchDevice, Flex, backend_extension};
+use burn::tensor::ops::ConvOptions;
+use burn::tensor::{Device, Tensor};
+
+/// The ops. `gemm_conv2d`'s `options` must have groups 1, dilation 1 and symmetric padding.
+#[backend_extension(Flex, Autodiff)]
+pub trait R2cnnOps: Backend {
+    /// `conv2d(x, weight, bias, options)`.
+    ///
+    /// # Shapes
+    /// `x: [N, C, H, W]`, `weight: [O, C, KH, KW]`, `bias: [O]` → `[N, O, H', W']`
+    fn gemm_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        gemm_conv::forward::<Self>(x, weight, bias, &options)
+    }
+
+    /// `max(x, 0)`, any shape.
+    fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        Self::relu(x)
+    }
+}
+
+impl R2cnnOps for Flex {}
+
+/// Whether tensors on `device` can take the ops of this module.
+pub fn supported(device: &Device) -> bool {
+    match device.as_dispatch() {
+        DispatchDevice::Flex(_) => true,
+        DispatchDevice::Autodiff(inner) => matches!(**inner, DispatchDevice::Flex(_)),
+        #[allow(unreachable_patterns)]
+        _ => false,
+    }
+}
+
+/// [`R2cnnOps::gemm_conv2d`] on high-level tensors; the caller checks [`supported`].
+pub fn gemm_conv2d(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Tensor<1>,
+    options: ConvOptions<2>,
+) -> Tensor<4> {
+    Tensor::from_dispatch(<Dispatch as R2cnnOps>::gemm_conv2d(
+        x.into_dispatch(),
+        weight.into_dispatch(),
+        bias.into_dispatch(),
+        options,
+    ))
+}
+
+/// ReLU keeping its output for the backward pass (flex), Burn's `relu` elsewhere.
+pub fn relu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !supported(&x.device()) {
+        return burn::tensor::activation::relu(x);
+    }
+    Tensor::from_dispatch(<Dispatch as R2cnnOps>::relu_keeping_output(
+        x.into_dispatch(),
+    ))
+}
+
+#[derive(Debug)]
+struct ReluBackward;
+
+impl<B: Backend> Backward<B, 1> for ReluBackward {
+    /// The output.
+    type State = FloatTensor<B>;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 1>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [parent] = ops.parents;
+        let grad = grads.consume::<B>(&ops.node);
+        if let Some(node) = parent {
+            // The output is positive exactly where the input is: Burn's `relu_backward`
+            // masks by `≤ 0` either way.
+            grads.register::<B>(node.id, B::relu_backward(ops.state, grad));
+        }
+    }
+}
+
+impl<B: Backend + R2cnnOps, C: CheckpointStrategy> R2cnnOps for Autodiff<B, C> {
+    fn gemm_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        gemm_conv::autodiff::<B, C>(x, weight, bias, options)
+    }
+
+    fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {
+        match ReluBackward
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let y = B::relu_keeping_output(x.into_primitive());
+                prep.finish(y.clone(), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::relu_keeping_output(x.into_primitive())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::{Distribution, TensorData};
+
+    #[test]
+    fn relu_matches_burns_values_and_gradients() {
+        // Through a product before and after (so the gradient reaching the ReLU and the one
+        // it passes on both matter), with exact zeros in the input: Burn passes no gradient
+        // at 0, and neither does the output-based mask.
+        let device = Device::flex().autodiff();
+        let a = Tensor::<2>::random([5, 6], Distribution::Normal(0.0, 1.0), &device);
+        let a = a
+            .clone()
+            .mask_fill(a.abs().lower_elem(0.3), 0.0)
+            .require_grad();
+        let m = Tensor::<2>::random([6, 4], Distribution::Normal(0.0, 1.0), &device);
+        let probe = Tensor::<2>::random([5, 4], Distribution::Normal(0.0, 1.0), &device);
+        let run = |ours: bool| {
+            let x = a.clone() * 2.0;
+            let y = if ours {
+                relu(x)
+            } else {
+                burn::tensor::activation::relu(x)
+            };
+            let out = y.clone().matmul(m.clone()) * probe.clone();
+            let grads = out.sum().backward();
+            (y.into_data(), a.grad(&grads).unwrap().into_data())
+        };
+        let (y_ours, g_ours) = run(true);
+        let (y_burn, g_burn) = run(false);
+        y_ours.assert_eq(&y_burn, true);
+        g_ours.assert_eq(&g_burn, true);
+        let zeros = a.clone().equal_elem(0.0).int().sum().into_scalar::<i64>();
+        assert!(zeros > 0, "the input has exact zeros");
+        // Untracked tensors and other shapes: plain max(x, 0).
+        let x = Tensor::<3>::from_data(
+            TensorData::new(vec![-1.0f32, 0.0, 2.5, -0.0], [1, 2, 2]),
+            &Device::flex(),
+        );
+        relu(x).into_data().assert_eq(
+            &TensorData::new(vec![0.0f32, 0.0, 2.5, 0.0], [1, 2, 2]),
+            true,
+        );
+    }
+}
