@@ -3,9 +3,9 @@
 //! on the convolutions of ResNet-50 C4 and the RPN at 512 px, batch 1.
 //!
 //! `cargo bench -p r2cnn-model --bench conv [-- RUNS]` prints, per layer shape, the median
-//! of RUNS timed runs (default 7, after 2 warm-up runs) of the forward pass alone and of
-//! forward + backward (gradients of input and weight), and the ratios columns / conv2d and
-//! op / conv2d.
+//! of RUNS timed runs (default 7, after 2 warm-up runs) of the forward pass alone (conv2d and
+//! the op) and of forward + backward (gradients of input and weight; all three), and the
+//! ratios to conv2d.
 
 mod common;
 
@@ -39,15 +39,7 @@ fn main() {
     let mut rng = SplitMix64::new(3);
     println!(
         "  {:<34} {:>9} {:>9} {:>6}   {:>9} {:>9} {:>6} {:>9} {:>6}",
-        "layer",
-        "fwd conv",
-        "fwd cols",
-        "ratio",
-        "f+b conv",
-        "f+b cols",
-        "ratio",
-        "f+b op",
-        "ratio"
+        "layer", "fwd conv", "fwd op", "ratio", "f+b conv", "f+b cols", "ratio", "f+b op", "ratio"
     );
     for (name, c, o, k, side, stride, pad) in cases {
         let v: Vec<f32> = (0..c * side * side)
@@ -87,7 +79,7 @@ fn main() {
             })
         };
         let (fc, _) = run(false, 0);
-        let (fm, _) = run(false, 1);
+        let (fm, _) = run(false, 2);
         let (tc, _) = run(true, 0);
         let (tm, _) = run(true, 1);
         let (to, _) = run(true, 2);

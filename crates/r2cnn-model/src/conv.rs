@@ -74,7 +74,7 @@ pub fn forward_with(
         conv.dilation,
         conv.groups,
     );
-    if plain && ops::supported(&x.device()) {
+    if plain && ops::supported(&x) {
         let bias = bias.unwrap_or_else(|| Tensor::zeros([cout], &weight.device()));
         return ops::gemm_conv2d(x, weight, bias, options);
     }
@@ -248,8 +248,9 @@ mod tests {
     #[test]
     fn the_gemm_op_matches_burns_convolution_values_and_gradients() {
         // Both forward paths (Burn's conv2d below COLUMNS_FROM_CHANNELS outputs, columns at
-        // and above), batch 1 and 2 (the weight gradient sums images), strides 1 and 2,
-        // padded 3x3 and the stem's 7x7.
+        // and above), both input gradients (Burn's below 512 input channels, col2im above),
+        // batch 1 and 2 (the weight gradient sums images), strides 1 and 2, padded 3x3 and
+        // the stem's 7x7.
         let wide = COLUMNS_FROM_CHANNELS;
         check(gemm_op, 2, 4, 6, 3, 8, 1, 1);
         check(gemm_op, 2, 4, wide, 3, 8, 1, 1);
@@ -257,6 +258,9 @@ mod tests {
         check(gemm_op, 2, 3, wide, 3, 9, 2, 1);
         check(gemm_op, 1, 3, 4, 7, 15, 2, 3);
         check(gemm_op, 2, 5, wide, 1, 6, 1, 0);
+        // Wide inputs take the col2im input gradient.
+        check(gemm_op, 2, 512, 4, 3, 5, 1, 1);
+        check(gemm_op, 2, 512, wide, 3, 6, 2, 1);
     }
 
     #[test]

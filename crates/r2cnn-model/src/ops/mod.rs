@@ -1,9 +1,9 @@
 //! Two Burn backend ops with their own backward passes (Burn's `#[backend_extension]`), both
 //! about what training keeps alive between the forward and the backward pass:
 //!
-//! - [`gemm_conv2d`]: a convolution whose backward pass keeps only its input and weight and
-//!   computes the weight gradient as one product per image over im2col columns rebuilt from
-//!   that input (`gemm_conv`);
+//! - [`gemm_conv2d`]: a convolution as one product over im2col columns written by a plain
+//!   loop, whose backward pass keeps only its input and weight and rebuilds the columns
+//!   image by image (`gemm_conv`);
 //! - [`relu`]: a ReLU whose backward pass keeps its *output*. Burn's ReLU keeps its input,
 //!   which nothing else needs — the next layer keeps the output — so every rectified tensor
 //!   of a trainable layer was held twice until its gradient was computed; and the input,
@@ -20,10 +20,11 @@ use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::ops::ActivationOps;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Dispatch, DispatchDevice, Flex, backend_extension};
 use burn::tensor::ops::ConvOptions;
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{DType, Tensor};
 
 /// The ops. `gemm_conv2d`'s `options` must have groups 1, dilation 1 and symmetric padding.
 #[backend_extension(Flex, Autodiff)]
@@ -37,29 +38,41 @@ pub trait R2cnnOps: Backend {
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         options: ConvOptions<2>,
-    ) -> FloatTensor<Self> {
-        gemm_conv::forward::<Self>(x, weight, bias, &options)
-    }
+    ) -> FloatTensor<Self>;
 
     /// `max(x, 0)`, any shape.
+    fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self>;
+}
+
+impl R2cnnOps for Flex {
+    fn gemm_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        gemm_conv::forward(x, weight, bias, &options)
+    }
+
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {
         Self::relu(x)
     }
 }
 
-impl R2cnnOps for Flex {}
-
-/// Whether tensors on `device` can take the ops of this module.
-pub fn supported(device: &Device) -> bool {
-    match device.as_dispatch() {
+/// Whether `x` can take the ops of this module: an f32 tensor on flex (with or without
+/// autodiff).
+pub fn supported<const D: usize>(x: &Tensor<D>) -> bool {
+    let flex = match x.device().as_dispatch() {
         DispatchDevice::Flex(_) => true,
         DispatchDevice::Autodiff(inner) => matches!(**inner, DispatchDevice::Flex(_)),
         #[allow(unreachable_patterns)]
         _ => false,
-    }
+    };
+    flex && x.dtype() == DType::F32
 }
 
-/// [`R2cnnOps::gemm_conv2d`] on high-level tensors; the caller checks [`supported`].
+/// [`R2cnnOps::gemm_conv2d`] on high-level tensors; the caller checks [`supported`] for `x`
+/// (the weight and bias are on its device, of its dtype).
 pub fn gemm_conv2d(
     x: Tensor<4>,
     weight: Tensor<4>,
@@ -76,7 +89,7 @@ pub fn gemm_conv2d(
 
 /// ReLU keeping its output for the backward pass (flex), Burn's `relu` elsewhere.
 pub fn relu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    if !supported(&x.device()) {
+    if !supported(&x) {
         return burn::tensor::activation::relu(x);
     }
     Tensor::from_dispatch(<Dispatch as R2cnnOps>::relu_keeping_output(
@@ -107,14 +120,14 @@ impl<B: Backend> Backward<B, 1> for ReluBackward {
     }
 }
 
-impl<B: Backend + R2cnnOps, C: CheckpointStrategy> R2cnnOps for Autodiff<B, C> {
+impl<C: CheckpointStrategy> R2cnnOps for Autodiff<Flex, C> {
     fn gemm_conv2d(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
-        gemm_conv::autodiff::<B, C>(x, weight, bias, options)
+        gemm_conv::autodiff::<C>(x, weight, bias, options)
     }
 
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {
@@ -124,10 +137,10 @@ impl<B: Backend + R2cnnOps, C: CheckpointStrategy> R2cnnOps for Autodiff<B, C> {
             .stateful()
         {
             OpsKind::Tracked(prep) => {
-                let y = B::relu_keeping_output(x.into_primitive());
+                let y = Flex::relu(x.into_primitive());
                 prep.finish(y.clone(), y)
             }
-            OpsKind::UnTracked(prep) => prep.finish(B::relu_keeping_output(x.into_primitive())),
+            OpsKind::UnTracked(prep) => prep.finish(Flex::relu(x.into_primitive())),
         }
     }
 }
@@ -135,7 +148,7 @@ impl<B: Backend + R2cnnOps, C: CheckpointStrategy> R2cnnOps for Autodiff<B, C> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::{Distribution, TensorData};
+    use burn::tensor::{Device, Distribution, TensorData};
 
     #[test]
     fn relu_matches_burns_values_and_gradients() {
