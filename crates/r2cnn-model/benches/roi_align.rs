@@ -1,6 +1,7 @@
-//! RoIAlign of the RoI head (the three poolings 7x7, 3x11, 11x3, sampling ratio 2): the
-//! separable matrix-product pooling `RoiAlign::forward` against the `grid_sample_2d`
-//! formulation `RoiAlign::forward_grid_sample` it replaced, on the shapes the network uses.
+//! RoIAlign of the RoI head (the three poolings 7x7, 3x11, 11x3, sampling ratio 2):
+//! `RoiAlign::forward` (on flex the `ops::roi_align` op; `FORWARD=products` takes the
+//! separable matrix products of other backends instead) against the `grid_sample_2d`
+//! formulation `RoiAlign::forward_grid_sample` they replaced, on the shapes the network uses.
 //!
 //! `cargo bench -p r2cnn-model --bench roi_align [-- RUNS]` prints, per case, the median and
 //! min of RUNS timed runs (default 9, after 2 warm-up runs) for both and the ratio
@@ -45,6 +46,8 @@ fn pool(features: &Tensor<4>, boxes: &[AxisBox], direct: bool) -> Tensor<2> {
             };
             let out = if direct {
                 align.forward_grid_sample(features.clone(), boxes)
+            } else if std::env::var("FORWARD").as_deref() == Ok("products") {
+                align.forward_products(features.clone(), boxes)
             } else {
                 align.forward(features.clone(), boxes)
             };
@@ -62,7 +65,7 @@ fn main() {
     );
     println!(
         "  {:<44} {:>16} {:>16} {:>7}",
-        "case", "separable (s)", "grid_sample (s)", "ratio"
+        "case", "forward (s)", "grid_sample (s)", "ratio"
     );
     let mut rng = SplitMix64::new(1);
     let cases: [(&str, usize, usize, f64, usize, bool); 3] = [
@@ -125,5 +128,5 @@ fn main() {
             new / old
         );
     }
-    println!("  (median (min); ratio = separable / grid_sample medians)");
+    println!("  (median (min); ratio = forward / grid_sample medians)");
 }

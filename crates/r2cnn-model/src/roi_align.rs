@@ -6,19 +6,21 @@
 //! are clamped to the feature map (`Border` padding), which equals torchvision's clamping for
 //! boxes clipped to the image.
 //!
-//! [`RoiAlign::forward`] uses that bilinear sampling and the bin average are separable: for a
-//! box, bin `(i, j)` of channel `c` is `Σ_y Σ_x Wy[i, y]·Wx[j, x]·F[c, y, x]`, where row `i` of
-//! `Wy` holds the averaged interpolation weights of the bin's sample rows (at most
-//! `2·sampling_ratio` non-zeros) and likewise `Wx`. The weights are built on the host from
-//! the box coordinates, and the pooling is two matrix products (`Wy·F`, then `·Wxᵀ` per box),
-//! whose backward passes are matrix products too. Outside autodiff (inference) the products
-//! run on each box's window of the map only (`pool_windowed`).
-//! [`RoiAlign::forward_grid_sample`] is the direct formulation on Burn's `grid_sample_2d`,
-//! kept as the reference the tests compare against. `benches/roi_align.rs` (flex, 2 threads,
-//! the three poolings): 300 proposals on a 256-channel 32x32 map 0.17 s vs 0.35 s (windowed:
-//! 0.096 s); forward + backward of 128 RoIs 0.12 s vs 1.85 s — under autodiff Burn's generic
-//! `grid_sample_2d` is element-wise gathers and scatters with an integer index per channel
-//! and sample.
+//! Bilinear sampling and the bin average are separable: for a box, bin `(i, j)` of channel
+//! `c` is `Σ_y Σ_x Wy[i, y]·Wx[j, x]·F[c, y, x]`, where row `i` of `Wy` holds the averaged
+//! interpolation weights of the bin's sample rows (at most `2·sampling_ratio` non-zeros) and
+//! likewise `Wx`; the weights are built on the host from the box coordinates. On flex,
+//! [`RoiAlign::forward`] hands their non-zeros ([`RoiAlign::taps`]) to the
+//! [`crate::ops::roi_align`] op (plain loops, its own backward pass). Elsewhere
+//! [`RoiAlign::forward_products`] runs two matrix products (`Wy·F`, then `·Wxᵀ` per box),
+//! whose backward passes are matrix products too; outside autodiff on each box's window of
+//! the map only (`pool_windowed`). [`RoiAlign::forward_grid_sample`] is the direct
+//! formulation on Burn's `grid_sample_2d`, kept as the reference the tests compare against.
+//! `benches/roi_align.rs` (flex, 2 threads, the three poolings, same session): 300 proposals
+//! on a 256-channel 32x32 map: op 0.052 s, products 0.140 s, grid_sample 0.43 s; forward +
+//! backward of 128 RoIs: op 0.048 s, products 0.138 s, grid_sample 2.0 s — under autodiff
+//! Burn's generic `grid_sample_2d` is element-wise gathers and scatters with an integer index
+//! per channel and sample.
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -27,6 +29,8 @@ use burn::tensor::ops::{
     AvgPoolOptions, GridSampleOptions, GridSamplePaddingMode, InterpolateMode,
 };
 use grasp_geom::AxisBox;
+
+use crate::ops::RoiTaps;
 
 /// RoIAlign settings for one output shape.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,11 +45,38 @@ pub struct RoiAlign {
     pub sampling_ratio: usize,
 }
 
-/// Adds to `m` (`[bins, win]`, row-major) the interpolation weights along one axis of a box
-/// starting at `start` with length `len` (feature units), over the map cells
-/// `lo_cell..lo_cell + win` (`cells = (lo_cell, win)`) of an axis of `size` cells: row `i`
-/// averages the linear interpolation weights of the `sr` sample positions of bin `i`,
-/// clamped to `[0, size − 1]` in index space (a continuous coordinate `u` is index `u − 0.5`).
+/// The sampling taps along one axis of a box starting at `start` with length `len` (feature
+/// units) on an axis of `size` cells: for each bin `i` and each of its `sr` sample positions,
+/// `put(i, cell, weight)` twice — the two cells of the sample's linear interpolation with
+/// their weights divided by `sr` (the bin average) — in the order bin, sample, lower cell
+/// first. Samples are clamped to `[0, size − 1]` in index space (a continuous coordinate `u`
+/// is index `u − 0.5`).
+fn axis_taps(
+    start: f64,
+    len: f64,
+    bins: usize,
+    size: usize,
+    sr: usize,
+    mut put: impl FnMut(usize, usize, f64),
+) {
+    let bin = len / bins as f64;
+    let top = (size - 1) as f64;
+    for i in 0..bins {
+        for s in 0..sr {
+            let u = start + (i as f64 + (s as f64 + 0.5) / sr as f64) * bin;
+            let v = (u - 0.5).clamp(0.0, top);
+            let lo = v.floor();
+            let frac = v - lo;
+            let lo = lo as usize;
+            put(i, lo, (1.0 - frac) / sr as f64);
+            put(i, (lo + 1).min(size - 1), frac / sr as f64);
+        }
+    }
+}
+
+/// Adds to `m` (`[bins, win]`, row-major) the interpolation weights along one axis
+/// ([`axis_taps`]) over the map cells `lo_cell..lo_cell + win` (`cells = (lo_cell, win)`):
+/// row `i` averages the linear interpolation weights of the `sr` sample positions of bin `i`.
 /// The cells must hold every cell the box touches ([`window`]); the whole axis is `(0, size)`.
 fn axis_weights(
     start: f64,
@@ -56,21 +87,9 @@ fn axis_weights(
     (lo_cell, win): (usize, usize),
     m: &mut [f32],
 ) {
-    let bin = len / bins as f64;
-    let top = (size - 1) as f64;
-    for i in 0..bins {
-        let row = &mut m[i * win..(i + 1) * win];
-        for s in 0..sr {
-            let u = start + (i as f64 + (s as f64 + 0.5) / sr as f64) * bin;
-            let v = (u - 0.5).clamp(0.0, top);
-            let lo = v.floor();
-            let frac = v - lo;
-            let lo = lo as usize;
-            let hi = (lo + 1).min(size - 1);
-            row[lo - lo_cell] += ((1.0 - frac) / sr as f64) as f32;
-            row[hi - lo_cell] += (frac / sr as f64) as f32;
-        }
-    }
+    axis_taps(start, len, bins, size, sr, |i, cell, weight| {
+        m[i * win + cell - lo_cell] += weight as f32;
+    });
 }
 
 /// The cells `(first, count)` along an axis of `size` cells that the samples of a box from
@@ -92,13 +111,69 @@ fn window_class(count: usize, size: usize) -> usize {
 }
 
 impl RoiAlign {
-    /// Pools every box from one image's feature map.
+    /// Pools every box from one image's feature map: on flex through the
+    /// [`crate::ops::roi_align`] op (plain loops over each box's taps), elsewhere through
+    /// the separable matrix products.
     ///
     /// # Shapes
     /// `features: [1, C, H, W]`, `boxes`: R boxes in image pixels `→ [R, C, out_h, out_w]`
     pub fn forward(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
-        let [n, c, _, _] = features.dims();
+        let [n, c, h, w] = features.dims();
         assert_eq!(n, 1, "RoiAlign::forward takes one image's features");
+        if boxes.is_empty() {
+            return Tensor::zeros([0, c, self.out_h, self.out_w], &features.device());
+        }
+        if crate::ops::supported(&features) {
+            return crate::ops::roi_align(features, self.taps(boxes, [h, w]));
+        }
+        self.forward_products(features, boxes)
+    }
+
+    /// The sparse sampling taps of `boxes` on a map of `size = [H, W]` cells.
+    pub fn taps(&self, boxes: &[AxisBox], size: [usize; 2]) -> RoiTaps {
+        let (s, sr) = (self.spatial_scale, self.sampling_ratio.max(1));
+        let mut rows = Vec::with_capacity(boxes.len() * self.out_h * 2 * sr);
+        let mut cols = Vec::with_capacity(boxes.len() * self.out_w * 2 * sr);
+        for b in boxes {
+            axis_taps(
+                b.y1 * s,
+                b.height() * s,
+                self.out_h,
+                size[0],
+                sr,
+                |_, y, wy| {
+                    rows.push((y as u32, wy as f32));
+                },
+            );
+            axis_taps(
+                b.x1 * s,
+                b.width() * s,
+                self.out_w,
+                size[1],
+                sr,
+                |_, x, wx| {
+                    cols.push((x as u32, wx as f32));
+                },
+            );
+        }
+        RoiTaps {
+            out_h: self.out_h,
+            out_w: self.out_w,
+            per_bin: 2 * sr,
+            rows,
+            cols,
+        }
+    }
+
+    /// The separable matrix products (the path of backends without the op): on each box's
+    /// window outside autodiff, on the whole map inside. Same shapes as
+    /// [`RoiAlign::forward`].
+    pub fn forward_products(&self, features: Tensor<4>, boxes: &[AxisBox]) -> Tensor<4> {
+        let [n, c, _, _] = features.dims();
+        assert_eq!(
+            n, 1,
+            "RoiAlign::forward_products takes one image's features"
+        );
         if boxes.is_empty() {
             return Tensor::zeros([0, c, self.out_h, self.out_w], &features.device());
         }
@@ -359,7 +434,8 @@ mod tests {
         // Pseudo-random features and boxes inside, across and outside the map's edges; every
         // pooled shape; the gradient of a weighted sum of the output w.r.t. the features.
         let device = Device::flex().autodiff();
-        let (c, h, w) = (5, 9, 13);
+        // 19 channels: a full channel block of the op and a narrower one.
+        let (c, h, w) = (19, 9, 13);
         let mut rng = grasp_geom::rng::SplitMix64::new(17);
         let v: Vec<f32> = (0..c * h * w)
             .map(|_| rng.uniform(-1.0, 1.0) as f32)
@@ -373,13 +449,14 @@ mod tests {
         ];
         for align in every_setting() {
             let (oh, ow, sr) = (align.out_h, align.out_w, align.sampling_ratio);
-            let run = |direct: bool| {
+            // 0: the grid_sample reference, 1: the products, 2: the flex op.
+            let run = |path: u8| {
                 let f = Tensor::<4>::from_data(TensorData::new(v.clone(), [1, c, h, w]), &device)
                     .require_grad();
-                let out = if direct {
-                    align.forward_grid_sample(f.clone(), &boxes)
-                } else {
-                    align.forward(f.clone(), &boxes)
+                let out = match path {
+                    0 => align.forward_grid_sample(f.clone(), &boxes),
+                    1 => align.forward_products(f.clone(), &boxes),
+                    _ => align.forward(f.clone(), &boxes),
                 };
                 let n = out.dims().iter().product::<usize>();
                 let weights: Vec<f32> = (0..n).map(|i| (i as f32).sin()).collect();
@@ -390,19 +467,21 @@ mod tests {
                 let vals = |t: Tensor<4>| t.into_data().try_to_vec::<f32>().unwrap();
                 (out.dims(), vals(out), vals(grad))
             };
-            let (dims, out, grad) = run(false);
-            let (want_dims, want_out, want_grad) = run(true);
-            assert_eq!(dims, want_dims);
-            for (what, a, b) in [("values", &out, &want_out), ("gradient", &grad, &want_grad)] {
-                let worst = a
-                    .iter()
-                    .zip(b)
-                    .map(|(x, y)| (x - y).abs())
-                    .fold(0.0, f32::max);
-                assert!(
-                    worst < 1e-5,
-                    "{oh}x{ow} sr {sr} {what}: max difference {worst}"
-                );
+            let (want_dims, want_out, want_grad) = run(0);
+            for (path, name) in [(1, "products"), (2, "op")] {
+                let (dims, out, grad) = run(path);
+                assert_eq!(dims, want_dims);
+                for (what, a, b) in [("values", &out, &want_out), ("gradient", &grad, &want_grad)] {
+                    let worst = a
+                        .iter()
+                        .zip(b)
+                        .map(|(x, y)| (x - y).abs())
+                        .fold(0.0, f32::max);
+                    assert!(
+                        worst < 1e-5,
+                        "{name} {oh}x{ow} sr {sr} {what}: max difference {worst}"
+                    );
+                }
             }
         }
     }

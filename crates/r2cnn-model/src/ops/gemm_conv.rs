@@ -18,9 +18,11 @@ use burn::backend::autodiff::{Autodiff, NodeId};
 use burn::backend::ops::{FloatTensorOps, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Flex, TensorMetadata};
+use burn::tensor::Slice;
 use burn::tensor::ops::ConvOptions;
-use burn::tensor::{Slice, TensorData};
 use rayon::prelude::*;
+
+use super::{contiguous, f32s, from_vec};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -95,23 +97,6 @@ impl Geometry {
 
 fn dims4(t: &FlexTensor) -> [usize; 4] {
     t.shape().dims()
-}
-
-fn f32s(t: &FlexTensor) -> &[f32] {
-    t.as_slice::<f32>()
-        .expect("gemm_conv2d: contiguous f32 tensors (checked by ops::supported_tensor)")
-}
-
-fn contiguous(t: FlexTensor) -> FlexTensor {
-    if t.as_slice::<f32>().is_some() {
-        t
-    } else {
-        t.to_contiguous()
-    }
-}
-
-fn from_vec(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
-    FlexTensor::from_data(TensorData::new(values, shape))
 }
 
 /// Columns of one image `[C, H, W]` → `[C·KH·KW, H'·W']`, row `(c, i, j)` holding channel `c`

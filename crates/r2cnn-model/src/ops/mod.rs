@@ -14,8 +14,13 @@
 //! [`crate::conv::forward_with`]).
 
 mod gemm_conv;
+mod roi_align;
+
+pub use roi_align::RoiTaps;
 
 use burn::backend::autodiff::Autodiff;
+use std::sync::Arc;
+
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
@@ -24,7 +29,7 @@ use burn::backend::ops::ActivationOps;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Dispatch, DispatchDevice, Flex, backend_extension};
 use burn::tensor::ops::ConvOptions;
-use burn::tensor::{DType, Tensor};
+use burn::tensor::{DType, Tensor, TensorData};
 
 /// The ops. `gemm_conv2d`'s `options` must have groups 1, dilation 1 and symmetric padding.
 #[backend_extension(Flex, Autodiff)]
@@ -42,6 +47,9 @@ pub trait R2cnnOps: Backend {
 
     /// `max(x, 0)`, any shape.
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self>;
+
+    /// RoIAlign of one image's features `[1, C, H, W]` → `[R, C, out_h, out_w]`.
+    fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self>;
 }
 
 impl R2cnnOps for Flex {
@@ -56,6 +64,10 @@ impl R2cnnOps for Flex {
 
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {
         Self::relu(x)
+    }
+
+    fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self> {
+        roi_align::forward(features, &taps)
     }
 }
 
@@ -84,6 +96,14 @@ pub fn gemm_conv2d(
         weight.into_dispatch(),
         bias.into_dispatch(),
         options,
+    ))
+}
+
+/// [`R2cnnOps::roi_align`] on high-level tensors; the caller checks [`supported`].
+pub fn roi_align(features: Tensor<4>, taps: RoiTaps) -> Tensor<4> {
+    Tensor::from_dispatch(<Dispatch as R2cnnOps>::roi_align(
+        features.into_dispatch(),
+        Arc::new(taps),
     ))
 }
 
@@ -143,6 +163,27 @@ impl<C: CheckpointStrategy> R2cnnOps for Autodiff<Flex, C> {
             OpsKind::UnTracked(prep) => prep.finish(Flex::relu(x.into_primitive())),
         }
     }
+
+    fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self> {
+        roi_align::autodiff::<C>(features, taps)
+    }
+}
+
+fn f32s(t: &FloatTensor<Flex>) -> &[f32] {
+    t.as_slice::<f32>()
+        .expect("r2cnn ops: f32 tensors (checked by ops::supported)")
+}
+
+fn contiguous(t: FloatTensor<Flex>) -> FloatTensor<Flex> {
+    if t.as_slice::<f32>().is_some() {
+        t
+    } else {
+        t.to_contiguous()
+    }
+}
+
+fn from_vec(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
+    FloatTensor::<Flex>::from_data(TensorData::new(values, shape))
 }
 
 #[cfg(test)]
