@@ -12,8 +12,6 @@ use crate::ops::relu;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::prelude::*;
-use burn::tensor::module::max_pool2d;
-use burn::tensor::ops::MaxPoolOptions;
 
 pub use frozen_bn::FrozenBatchNorm2d;
 
@@ -285,12 +283,7 @@ impl ResNetC4 {
     /// `[N, 3, H, W]` (ImageNet-normalised RGB) `→ [N, C4, ⌈H/16⌉, ⌈W/16⌉]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let x = relu(self.bn1.forward_after(&self.conv1, x));
-        let mut x = max_pool2d(
-            x,
-            MaxPoolOptions::new([3, 3])
-                .with_stride([2, 2])
-                .with_padding([1, 1]),
-        );
+        let mut x = crate::ops::max_pool2d(x, [3, 3], [2, 2], [1, 1]);
         for b in self.layer1.iter().chain(&self.layer2).chain(&self.layer3) {
             x = b.forward(x);
         }

@@ -1,5 +1,5 @@
-//! Two Burn backend ops with their own backward passes (Burn's `#[backend_extension]`), both
-//! about what training keeps alive between the forward and the backward pass:
+//! Burn backend ops of this project (Burn's `#[backend_extension]`), with their own backward
+//! passes where they train:
 //!
 //! - [`gemm_conv2d`]: a convolution as one product over im2col columns written by a plain
 //!   loop, whose backward pass keeps only its input and weight and rebuilds the columns
@@ -7,13 +7,16 @@
 //! - [`relu`]: a ReLU whose backward pass keeps its *output*. Burn's ReLU keeps its input,
 //!   which nothing else needs — the next layer keeps the output — so every rectified tensor
 //!   of a trainable layer was held twice until its gradient was computed; and the input,
-//!   no longer shared, can be rectified in place.
+//!   no longer shared, can be rectified in place;
+//! - [`roi_align`]: RoIAlign as loops over each box's sparse sampling taps (`roi_align`);
+//! - [`max_pool2d`]: max pooling as loops, outside autodiff graphs (`max_pool`).
 //!
-//! Only flex implements them (`Flex` and `Autodiff<Flex>`); the wrappers send tensors of other
-//! backends to Burn's own `relu` / the composed [`crate::conv::conv2d_columns`] (see
-//! [`crate::conv::forward_with`]).
+//! Only flex implements them (`Flex` and `Autodiff<Flex>`, f32); tensors of other backends
+//! go to Burn's own `relu` and `max_pool2d`, the composed [`crate::conv::conv2d_columns`]
+//! (see [`crate::conv::forward_with`]) and [`crate::roi_align::RoiAlign::forward_products`].
 
 mod gemm_conv;
+mod max_pool;
 mod roi_align;
 
 pub use roi_align::RoiTaps;
@@ -50,6 +53,10 @@ pub trait R2cnnOps: Backend {
 
     /// RoIAlign of one image's features `[1, C, H, W]` → `[R, C, out_h, out_w]`.
     fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self>;
+
+    /// Max pooling `[N, C, H, W]` → `[N, C, H', W']` with `pool = [kernel, stride, padding]`
+    /// (symmetric padding counting as −∞, dilation 1, floor mode).
+    fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self>;
 }
 
 impl R2cnnOps for Flex {
@@ -68,6 +75,10 @@ impl R2cnnOps for Flex {
 
     fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self> {
         roi_align::forward(features, &taps)
+    }
+
+    fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self> {
+        max_pool::forward(x, pool)
     }
 }
 
@@ -104,6 +115,27 @@ pub fn roi_align(features: Tensor<4>, taps: RoiTaps) -> Tensor<4> {
     Tensor::from_dispatch(<Dispatch as R2cnnOps>::roi_align(
         features.into_dispatch(),
         Arc::new(taps),
+    ))
+}
+
+/// Max pooling with `kernel`, `stride` and symmetric `padding` (dilation 1, floor mode): on
+/// flex the loops of `max_pool` for inputs outside autodiff graphs, Burn's `max_pool2d`
+/// otherwise.
+pub fn max_pool2d(
+    x: Tensor<4>,
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    padding: [usize; 2],
+) -> Tensor<4> {
+    if !supported(&x) || x.is_tracked() {
+        let options = burn::tensor::ops::MaxPoolOptions::new(kernel)
+            .with_stride(stride)
+            .with_padding(padding);
+        return burn::tensor::module::max_pool2d(x, options);
+    }
+    Tensor::from_dispatch(<Dispatch as R2cnnOps>::max_pool2d(
+        x.into_dispatch(),
+        [kernel, stride, padding],
     ))
 }
 
@@ -166,6 +198,10 @@ impl<C: CheckpointStrategy> R2cnnOps for Autodiff<Flex, C> {
 
     fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self> {
         roi_align::autodiff::<C>(features, taps)
+    }
+
+    fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self> {
+        max_pool::autodiff::<C>(x, pool)
     }
 }
 
@@ -230,5 +266,43 @@ mod tests {
             &TensorData::new(vec![0.0f32, 0.0, 2.5, 0.0], [1, 2, 2]),
             true,
         );
+    }
+
+    #[test]
+    fn max_pool_matches_burns() {
+        // The stem's 3x3 / 2 with padding 1 on odd and even sizes, a 2x2 / 2 without padding
+        // and a 3x2 / 1: values against Burn's max_pool2d on random inputs (batch 2); on an
+        // autodiff device a tracked input takes Burn's op and its gradient.
+        let device = Device::flex();
+        for (shape, kernel, stride, padding) in [
+            ([2, 3, 9, 8], [3, 3], [2, 2], [1, 1]),
+            ([1, 2, 10, 11], [3, 3], [2, 2], [1, 1]),
+            ([1, 4, 6, 8], [2, 2], [2, 2], [0, 0]),
+            ([1, 1, 5, 7], [3, 2], [1, 1], [1, 0]),
+        ] {
+            let x = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+            let options = burn::tensor::ops::MaxPoolOptions::new(kernel)
+                .with_stride(stride)
+                .with_padding(padding);
+            let want = burn::tensor::module::max_pool2d(x.clone(), options);
+            let got = max_pool2d(x.clone(), kernel, stride, padding);
+            got.into_data().assert_eq(&want.into_data(), true);
+        }
+        let x = Tensor::<4>::random([1, 2, 7, 7], Distribution::Normal(0.0, 1.0), &device);
+        let ad = Device::flex().autodiff();
+        let frozen = Tensor::<4>::from_data(x.to_data(), &ad);
+        let tracked = frozen.clone().require_grad();
+        let want = max_pool2d(x, [3, 3], [2, 2], [1, 1]).into_data();
+        max_pool2d(frozen, [3, 3], [2, 2], [1, 1])
+            .into_data()
+            .assert_eq(&want, true);
+        let y = max_pool2d(tracked.clone(), [3, 3], [2, 2], [1, 1]);
+        y.to_data().assert_eq(&want, true);
+        let grads = y.sum().backward();
+        let g = tracked
+            .grad(&grads)
+            .expect("a tracked input gets a gradient");
+        // Each of the 2 x 16 outputs sends 1 to its window's maximum.
+        assert_eq!(g.sum().into_scalar::<f32>(), 32.0);
     }
 }
