@@ -134,27 +134,14 @@ impl RoiAlign {
         let (s, sr) = (self.spatial_scale, self.sampling_ratio.max(1));
         let mut rows = Vec::with_capacity(boxes.len() * self.out_h * 2 * sr);
         let mut cols = Vec::with_capacity(boxes.len() * self.out_w * 2 * sr);
+        let axis = |start: f64, len: f64, bins: usize, size: usize, out: &mut Vec<(u32, f32)>| {
+            axis_taps(start, len, bins, size, sr, |_, cell, weight| {
+                out.push((cell as u32, weight as f32));
+            });
+        };
         for b in boxes {
-            axis_taps(
-                b.y1 * s,
-                b.height() * s,
-                self.out_h,
-                size[0],
-                sr,
-                |_, y, wy| {
-                    rows.push((y as u32, wy as f32));
-                },
-            );
-            axis_taps(
-                b.x1 * s,
-                b.width() * s,
-                self.out_w,
-                size[1],
-                sr,
-                |_, x, wx| {
-                    cols.push((x as u32, wx as f32));
-                },
-            );
+            axis(b.y1 * s, b.height() * s, self.out_h, size[0], &mut rows);
+            axis(b.x1 * s, b.width() * s, self.out_w, size[1], &mut cols);
         }
         RoiTaps {
             out_h: self.out_h,
