@@ -10,6 +10,7 @@
 //! from Burn slices (two copies per kernel tap) and keeps every image's columns (`KH·KW` times
 //! the input) from the forward to the backward pass.
 
+use burn::backend::Flex;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
@@ -17,12 +18,11 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::autodiff::{Autodiff, NodeId};
 use burn::backend::ops::{FloatTensorOps, ModuleOps};
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{Flex, TensorMetadata};
 use burn::tensor::Slice;
 use burn::tensor::ops::ConvOptions;
 use rayon::prelude::*;
 
-use super::{contiguous, f32s, from_vec};
+use super::{contiguous, dims4, f32s, from_vec};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -93,10 +93,6 @@ impl Geometry {
             .checked_sub(self.pad[0])
             .filter(|&iy| iy < self.h)
     }
-}
-
-fn dims4(t: &FlexTensor) -> [usize; 4] {
-    t.shape().dims()
 }
 
 /// Columns of one image `[C, H, W]` → `[C·KH·KW, H'·W']`, row `(c, i, j)` holding channel `c`

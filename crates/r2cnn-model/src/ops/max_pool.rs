@@ -7,6 +7,7 @@
 //! Padding counts as −∞ (a window always holds at least one input cell, as PyTorch requires
 //! `padding ≤ kernel / 2`); NaN follows `f32::max` (dropped unless the whole window is NaN).
 
+use burn::backend::Flex;
 use burn::backend::autodiff::Autodiff;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
@@ -14,10 +15,9 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::ops::ModuleOps;
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{Flex, TensorMetadata};
 use rayon::prelude::*;
 
-use super::{contiguous, f32s, from_vec};
+use super::{contiguous, dims4, f32s, from_vec};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -32,7 +32,7 @@ fn span(o: usize, kernel: usize, stride: usize, pad: usize, size: usize) -> (usi
 
 /// `[N, C, H, W]` → `[N, C, H', W']`, `H' = (H + 2·pad − kernel) / stride + 1`.
 pub(super) fn forward(x: FlexTensor, [kernel, stride, pad]: Pool2d) -> FlexTensor {
-    let [n, c, h, w]: [usize; 4] = x.shape().dims();
+    let [n, c, h, w] = dims4(&x);
     assert!(
         pad[0] <= kernel[0] / 2 && pad[1] <= kernel[1] / 2,
         "max_pool2d: padding {pad:?} larger than half the kernel {kernel:?}"

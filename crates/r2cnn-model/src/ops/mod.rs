@@ -27,7 +27,7 @@ use std::sync::Arc;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
 use burn::backend::ops::ActivationOps;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, Dispatch, DispatchDevice, Flex, backend_extension};
@@ -162,13 +162,12 @@ impl<B: Backend> Backward<B, 1> for ReluBackward {
         grads: &mut Gradients,
         _checkpointer: &mut Checkpointer,
     ) {
-        let [parent] = ops.parents;
-        let grad = grads.consume::<B>(&ops.node);
-        if let Some(node) = parent {
-            // The output is positive exactly where the input is: Burn's `relu_backward`
-            // masks by `≤ 0` either way.
-            grads.register::<B>(node.id, B::relu_backward(ops.state, grad));
-        }
+        // The output is positive exactly where the input is: Burn's `relu_backward` masks by
+        // `≤ 0` either way.
+        let output = ops.state;
+        unary::<B, _>(ops.parents, ops.node, grads, |grad| {
+            B::relu_backward(output, grad)
+        });
     }
 }
 
@@ -203,6 +202,10 @@ impl<C: CheckpointStrategy> R2cnnOps for Autodiff<Flex, C> {
     fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self> {
         max_pool::autodiff::<C>(x, pool)
     }
+}
+
+fn dims4(t: &FloatTensor<Flex>) -> [usize; 4] {
+    burn::backend::TensorMetadata::shape(t).dims()
 }
 
 fn f32s(t: &FloatTensor<Flex>) -> &[f32] {

@@ -8,16 +8,15 @@
 use std::sync::Arc;
 
 use burn::backend::Flex;
-use burn::backend::TensorMetadata;
 use burn::backend::autodiff::Autodiff;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
 use burn::backend::tensor::FloatTensor;
 use rayon::prelude::*;
 
-use super::{contiguous, f32s, from_vec};
+use super::{contiguous, dims4, f32s, from_vec};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -96,10 +95,6 @@ fn from_blocks(src: &[f32], c: usize, hw: usize) -> Vec<f32> {
 #[inline(always)]
 fn at(y: u32, x: u32, w: usize) -> usize {
     (y as usize * w + x as usize) * BLOCK
-}
-
-fn dims4(t: &FlexTensor) -> [usize; 4] {
-    t.shape().dims()
 }
 
 /// Box `k`'s output `[C, out_h, out_w]` from the blocked map (`size = [C, W]`). Inlined into
@@ -221,12 +216,10 @@ impl Backward<Flex, 1> for RoiAlignBackward {
         grads: &mut Gradients,
         _checkpointer: &mut Checkpointer,
     ) {
-        let [parent] = ops.parents;
-        let grad = grads.consume::<Flex>(&ops.node);
-        if let Some(node) = parent {
-            let (taps, dims) = ops.state;
-            grads.register::<Flex>(node.id, backward(grad, &taps, dims));
-        }
+        let (taps, dims) = ops.state;
+        unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
+            backward(grad, &taps, dims)
+        });
     }
 }
 
