@@ -57,4 +57,34 @@ fn main() {
         let t = med(f);
         println!("    {name:<28} {t:.3} s  {:>4.0} %", 100.0 * t / total);
     }
+
+    // The backbone layer by layer (medians over RUNS runs each), the granularity of
+    // scripts/pytorch-peer/stages.py.
+    let b = &model.backbone;
+    let stem = |x: Tensor<4>| {
+        let x = b
+            .bn1
+            .forward_after_then(&b.conv1, x, r2cnn_model::conv::Then::Relu);
+        r2cnn_model::ops::max_pool2d(x, [3, 3], [2, 2], [1, 1])
+    };
+    let blocks = |blocks: &[r2cnn_model::backbone::Block], mut x: Tensor<4>| {
+        for blk in blocks {
+            x = blk.forward(x);
+        }
+        x
+    };
+    let s = stem(image.clone());
+    let l1 = blocks(&b.layer1, s.clone());
+    let l2 = blocks(&b.layer2, l1.clone());
+    println!("  backbone per layer (medians):");
+    let layer = |name: &str, f: &dyn Fn() -> Tensor<4>| {
+        let (t, _) = common::time(runs, || {
+            std::hint::black_box(f());
+        });
+        println!("    {name:<28} {t:.3} s");
+    };
+    layer("stem (conv1, bn, relu, pool)", &|| stem(image.clone()));
+    layer("layer1", &|| blocks(&b.layer1, s.clone()));
+    layer("layer2", &|| blocks(&b.layer2, l1.clone()));
+    layer("layer3", &|| blocks(&b.layer3, l2.clone()));
 }

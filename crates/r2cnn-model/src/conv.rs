@@ -49,6 +49,15 @@ pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     )
 }
 
+/// `relu(conv.forward(x))`, fused outside autodiff graphs on flex (see [`forward_then`]).
+pub fn forward_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    // Weight before bias: Burn initialises parameters lazily, on first use, from one random
+    // stream, so the order of `val()` calls decides a seeded model's values.
+    let weight = conv.weight.val();
+    let bias = conv.bias.as_ref().map(|b| b.val());
+    forward_then(conv, x, weight, bias, Then::Relu)
+}
+
 /// The convolution `conv` describes (stride, padding, dilation, groups) with `weight` and
 /// `bias` in place of the layer's own (a frozen batch norm folded in, say): through
 /// [`conv2d_columns`] for 1x1 kernels; larger kernels through [`crate::ops::gemm_conv2d`] on
@@ -82,6 +91,57 @@ pub fn forward_with(
         return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
     }
     conv2d(x, weight, bias, options)
+}
+
+/// What follows a convolution in [`forward_then`].
+// A value lives for one call (built by the caller, consumed by the layer), so the tensor's
+// size is no reason to box it.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum Then {
+    /// Nothing.
+    Nothing,
+    /// A ReLU.
+    Relu,
+    /// A residual sum (the output's shape), then a ReLU.
+    AddRelu(Tensor<4>),
+}
+
+/// `then` applied to [`forward_with`]`(conv, x, weight, bias)`. On flex, when no input is
+/// tracked by autodiff (inference, frozen stages), the convolution — 1x1 kernels included —
+/// goes through [`crate::ops::gemm_conv2d`] / [`crate::ops::conv2d_relu`], which add the bias,
+/// the residual and the ReLU in the convolution's own output pass instead of one more pass
+/// over memory each. Tracked inputs keep the differentiable steps.
+pub fn forward_then(
+    conv: &Conv2d,
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Option<Tensor<1>>,
+    then: Then,
+) -> Tensor<4> {
+    let [cout, _, _, _] = weight.dims();
+    let [_, _, h, w] = x.dims();
+    let ((top, bottom), (left, right)) = padding_pairs(conv, h, w);
+    let plain = conv.groups == 1 && conv.dilation == [1, 1] && top == bottom && left == right;
+    let tracked = x.is_tracked()
+        || weight.is_tracked()
+        || bias.as_ref().is_some_and(Tensor::is_tracked)
+        || matches!(&then, Then::AddRelu(r) if r.is_tracked());
+    if plain && !tracked && ops::supported(&x) {
+        let options = ConvOptions::new(conv.stride, [top, left], conv.dilation, conv.groups);
+        let bias = bias.unwrap_or_else(|| Tensor::zeros([cout], &weight.device()));
+        return match then {
+            Then::Nothing => ops::gemm_conv2d(x, weight, bias, options),
+            Then::Relu => ops::conv2d_relu(x, weight, bias, None, options),
+            Then::AddRelu(r) => ops::conv2d_relu(x, weight, bias, Some(r), options),
+        };
+    }
+    let y = forward_with(conv, x, weight, bias);
+    match then {
+        Then::Nothing => y,
+        Then::Relu => ops::relu(y),
+        Then::AddRelu(r) => ops::relu(y + r),
+    }
 }
 
 /// The padding `conv` applies to an `h x w` input, `((top, bottom), (left, right))`, resolved
@@ -247,20 +307,77 @@ mod tests {
 
     #[test]
     fn the_gemm_op_matches_burns_convolution_values_and_gradients() {
-        // Both forward paths (Burn's conv2d below COLUMNS_FROM_CHANNELS outputs, columns at
-        // and above), both input gradients (Burn's below 512 input channels, col2im above),
-        // batch 1 and 2 (the weight gradient sums images), strides 1 and 2, padded 3x3 and
-        // the stem's 7x7.
-        let wide = COLUMNS_FROM_CHANNELS;
+        // Both forward paths (Burn's conv2d below 16 input channels, the shifted-tap products
+        // from 16), both input gradients (Burn's below 512 input channels, col2im above),
+        // batch 1 and 2 (the weight gradient sums images), strides 1 and 2, padded 3x3, 1x1
+        // and the stem's 7x7.
         check(gemm_op, 2, 4, 6, 3, 8, 1, 1);
-        check(gemm_op, 2, 4, wide, 3, 8, 1, 1);
         check(gemm_op, 1, 3, 5, 3, 9, 2, 1);
-        check(gemm_op, 2, 3, wide, 3, 9, 2, 1);
         check(gemm_op, 1, 3, 4, 7, 15, 2, 3);
-        check(gemm_op, 2, 5, wide, 1, 6, 1, 0);
+        check(gemm_op, 2, 16, 6, 3, 8, 1, 1);
+        check(gemm_op, 2, 16, 5, 3, 9, 2, 1);
+        check(gemm_op, 1, 16, 4, 7, 15, 2, 3);
+        check(gemm_op, 2, 24, 7, 1, 6, 1, 0);
+        check(gemm_op, 1, 24, 7, 1, 7, 2, 0);
         // Wide inputs take the col2im input gradient.
         check(gemm_op, 2, 512, 4, 3, 5, 1, 1);
-        check(gemm_op, 2, 512, wide, 3, 6, 2, 1);
+        check(gemm_op, 2, 512, 8, 3, 6, 2, 1);
+    }
+
+    #[test]
+    fn fused_relu_and_residual_match_the_separate_steps() {
+        // Outside autodiff graphs (flex) the ReLU and the residual sum run in the
+        // convolution's output pass; inside (tracked input) they are separate steps. Both
+        // against Burn's conv2d + add + relu, for the fused paths (16+ input channels: 1x1 and
+        // 3x3, strides 1 and 2) and the fallback (3 channels, the stem's 7x7).
+        for (c, o, k, side, stride, pad) in [
+            (16, 6, 1, 9, 1, 0),
+            (16, 6, 1, 9, 2, 0),
+            (16, 5, 3, 8, 1, 1),
+            (20, 5, 3, 9, 2, 1),
+            (3, 4, 7, 15, 2, 3),
+        ] {
+            let conv = Conv2dConfig::new([c, o], [k, k])
+                .with_stride([stride, stride])
+                .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad));
+            let flex = Device::flex();
+            let ad = Device::flex().autodiff();
+            let layer = conv.init(&flex);
+            let x = Tensor::<4>::random([2, c, side, side], Distribution::Normal(0.0, 1.0), &flex);
+            let want = layer.forward(x.clone());
+            let residual = Tensor::<4>::random(want.dims(), Distribution::Normal(0.0, 1.0), &flex);
+            let relu = burn::tensor::activation::relu;
+            let cases = [
+                (Then::Nothing, want.clone()),
+                (Then::Relu, relu(want.clone())),
+                (
+                    Then::AddRelu(residual.clone()),
+                    relu(want + residual.clone()),
+                ),
+            ];
+            for (then, want) in cases {
+                let got = forward_then(
+                    &layer,
+                    x.clone(),
+                    layer.weight.val(),
+                    layer.bias.as_ref().map(|b| b.val()),
+                    then.clone(),
+                );
+                let tol = Tolerance::rel_abs(1e-4, 1e-4);
+                got.to_data().assert_approx_eq::<f32>(&want.to_data(), tol);
+                // The tracked composition gives the same values.
+                let tracked_layer = conv.init(&ad).load_record(layer.clone().into_record());
+                let then = match then {
+                    Then::AddRelu(r) => Then::AddRelu(Tensor::from_data(r.to_data(), &ad)),
+                    other => other,
+                };
+                let xt = Tensor::<4>::from_data(x.to_data(), &ad).require_grad();
+                let bias = tracked_layer.bias.as_ref().map(|b| b.val());
+                let got = forward_then(&tracked_layer, xt, tracked_layer.weight.val(), bias, then);
+                assert!(got.is_tracked());
+                got.to_data().assert_approx_eq::<f32>(&want.to_data(), tol);
+            }
+        }
     }
 
     #[test]

@@ -1,5 +1,7 @@
 use burn::module::Param;
 use burn::nn::conv::Conv2d;
+
+use crate::conv::Then;
 use burn::prelude::*;
 
 /// Batch normalisation with fixed statistics and affine parameters, as torchvision's
@@ -78,8 +80,20 @@ impl FrozenBatchNorm2d {
     /// # Shapes
     /// `[N, Cin, H, W] → [N, C, H', W']`
     pub fn forward_after(&self, conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+        self.forward_after_then(conv, x, Then::Nothing)
+    }
+
+    /// `then` applied to [`FrozenBatchNorm2d::forward_after`]: through
+    /// [`crate::conv::forward_then`], which fuses the ReLU and the residual sum into the
+    /// convolution outside autodiff graphs on flex.
+    pub fn forward_after_then(&self, conv: &Conv2d, x: Tensor<4>, then: Then) -> Tensor<4> {
         if self.groups > 0 {
-            return self.forward(crate::conv::forward(conv, x));
+            let y = self.forward(crate::conv::forward(conv, x));
+            return match then {
+                Then::Nothing => y,
+                Then::Relu => crate::ops::relu(y),
+                Then::AddRelu(r) => crate::ops::relu(y + r),
+            };
         }
         let (scale, shift) = self.scale_shift();
         let cout = scale.dims()[0];
@@ -88,7 +102,7 @@ impl FrozenBatchNorm2d {
             Some(b) => b.val() * scale + shift,
             None => shift,
         };
-        crate::conv::forward_with(conv, x, weight, Some(bias))
+        crate::conv::forward_then(conv, x, weight, Some(bias), then)
     }
 
     /// # Shapes

@@ -8,7 +8,7 @@
 mod frozen_bn;
 pub mod weights;
 
-use crate::ops::relu;
+use crate::conv::Then;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::prelude::*;
@@ -171,12 +171,16 @@ impl Block {
             Some(d) => d.forward(x.clone()),
             None => x.clone(),
         };
-        let mut y = relu(self.bn1.forward_after(&self.conv1, x));
-        y = self.bn2.forward_after(&self.conv2, y);
-        if let (Some(c3), Some(b3)) = (&self.conv3, &self.bn3) {
-            y = b3.forward_after(c3, relu(y));
+        let y = self.bn1.forward_after_then(&self.conv1, x, Then::Relu);
+        match (&self.conv3, &self.bn3) {
+            (Some(c3), Some(b3)) => {
+                let y = self.bn2.forward_after_then(&self.conv2, y, Then::Relu);
+                b3.forward_after_then(c3, y, Then::AddRelu(identity))
+            }
+            _ => self
+                .bn2
+                .forward_after_then(&self.conv2, y, Then::AddRelu(identity)),
         }
-        relu(y + identity)
     }
 }
 
@@ -282,7 +286,7 @@ impl ResNetC4 {
     /// # Shapes
     /// `[N, 3, H, W]` (ImageNet-normalised RGB) `→ [N, C4, ⌈H/16⌉, ⌈W/16⌉]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = relu(self.bn1.forward_after(&self.conv1, x));
+        let x = self.bn1.forward_after_then(&self.conv1, x, Then::Relu);
         let mut x = crate::ops::max_pool2d(x, [3, 3], [2, 2], [1, 1]);
         for b in self.layer1.iter().chain(&self.layer2).chain(&self.layer3) {
             x = b.forward(x);

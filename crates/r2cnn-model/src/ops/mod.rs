@@ -4,6 +4,9 @@
 //! - [`gemm_conv2d`]: a convolution as one product over im2col columns written by a plain
 //!   loop, whose backward pass keeps only its input and weight and rebuilds the columns
 //!   image by image (`gemm_conv`);
+//! - [`conv2d_relu`]: the convolution with the ReLU (and a residual sum before it) that
+//!   follows it, in the convolution's own output pass outside autodiff graphs (inference,
+//!   frozen stages); tracked inputs take the convolution op, the sum and [`relu`] in turn;
 //! - [`relu`]: a ReLU whose backward pass keeps its *output*. Burn's ReLU keeps its input,
 //!   which nothing else needs — the next layer keeps the output — so every rectified tensor
 //!   of a trainable layer was held twice until its gradient was computed; and the input,
@@ -15,9 +18,11 @@
 //! go to Burn's own `relu` and `max_pool2d`, the composed [`crate::conv::conv2d_columns`]
 //! (see [`crate::conv::forward_with`]) and [`crate::roi_align::RoiAlign::forward_products`].
 
+mod gemm;
 mod gemm_conv;
 mod max_pool;
 mod roi_align;
+mod tap_conv;
 
 pub use roi_align::RoiTaps;
 
@@ -48,6 +53,30 @@ pub trait R2cnnOps: Backend {
         options: ConvOptions<2>,
     ) -> FloatTensor<Self>;
 
+    /// `relu(conv2d(x, weight, bias, options))`: one output pass outside autodiff graphs.
+    ///
+    /// # Shapes
+    /// as [`R2cnnOps::gemm_conv2d`]
+    fn conv2d_relu(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self>;
+
+    /// `relu(conv2d(x, weight, bias, options) + residual)`: one output pass outside autodiff
+    /// graphs.
+    ///
+    /// # Shapes
+    /// as [`R2cnnOps::gemm_conv2d`], `residual` the output's shape
+    fn conv2d_add_relu(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        residual: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self>;
+
     /// `max(x, 0)`, any shape.
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self>;
 
@@ -66,7 +95,27 @@ impl R2cnnOps for Flex {
         bias: FloatTensor<Self>,
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
-        gemm_conv::forward(x, weight, bias, &options)
+        gemm_conv::forward(x, weight, bias, &options, gemm_conv::Then::None)
+    }
+
+    fn conv2d_relu(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        gemm_conv::forward(x, weight, bias, &options, gemm_conv::Then::Relu)
+    }
+
+    fn conv2d_add_relu(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        residual: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        let then = gemm_conv::Then::AddRelu(residual);
+        gemm_conv::forward(x, weight, bias, &options, then)
     }
 
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {
@@ -108,6 +157,28 @@ pub fn gemm_conv2d(
         bias.into_dispatch(),
         options,
     ))
+}
+
+/// [`R2cnnOps::conv2d_relu`] (`residual: None`) or [`R2cnnOps::conv2d_add_relu`] on
+/// high-level tensors; the caller checks [`supported`] for `x`.
+pub fn conv2d_relu(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    bias: Tensor<1>,
+    residual: Option<Tensor<4>>,
+    options: ConvOptions<2>,
+) -> Tensor<4> {
+    let (x, weight, bias) = (
+        x.into_dispatch(),
+        weight.into_dispatch(),
+        bias.into_dispatch(),
+    );
+    Tensor::from_dispatch(match residual {
+        None => <Dispatch as R2cnnOps>::conv2d_relu(x, weight, bias, options),
+        Some(r) => {
+            <Dispatch as R2cnnOps>::conv2d_add_relu(x, weight, bias, r.into_dispatch(), options)
+        }
+    })
 }
 
 /// [`R2cnnOps::roi_align`] on high-level tensors; the caller checks [`supported`].
@@ -179,6 +250,25 @@ impl<C: CheckpointStrategy> R2cnnOps for Autodiff<Flex, C> {
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
         gemm_conv::autodiff::<C>(x, weight, bias, options)
+    }
+
+    fn conv2d_relu(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        gemm_conv::fused_autodiff::<C>(x, weight, bias, None, options)
+    }
+
+    fn conv2d_add_relu(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        residual: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        gemm_conv::fused_autodiff::<C>(x, weight, bias, Some(residual), options)
     }
 
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {

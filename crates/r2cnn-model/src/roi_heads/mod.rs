@@ -136,7 +136,7 @@ impl RoiHeads {
         let [n, _, h, w] = features.dims();
         assert_eq!(n, boxes.len(), "one box list per image");
         let features = match &self.reduce {
-            Some(conv) => relu(crate::conv::forward(conv, features)),
+            Some(conv) => crate::conv::forward_relu(conv, features),
             None => features,
         };
         let c = features.dims()[1];

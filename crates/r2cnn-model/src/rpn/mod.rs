@@ -9,7 +9,6 @@
 
 mod targets;
 
-use crate::ops::relu;
 use burn::module::Param;
 use burn::nn::Initializer;
 use burn::nn::PaddingConfig2d;
@@ -115,7 +114,7 @@ impl RpnHead {
     /// `[N, C, H, W] → objectness [N, H·W·A], deltas [N, H·W·A, 4]`
     pub fn forward(&self, features: Tensor<4>) -> RpnOutput {
         let [n, _, h, w] = features.dims();
-        let t = relu(crate::conv::forward(&self.conv, features));
+        let t = crate::conv::forward_relu(&self.conv, features);
         let logits = crate::conv::forward(&self.cls_logits, t.clone()); // [N, A, H, W]
         let a = logits.dims()[1];
         let objectness = logits.permute([0, 2, 3, 1]).reshape([n, h * w * a]);
