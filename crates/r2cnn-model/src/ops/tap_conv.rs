@@ -127,6 +127,17 @@ impl Planes {
         Cow::Owned(out)
     }
 
+    /// `(channels, rows)` per tile of an `o`-channel output: channel blocks of
+    /// [`CHANNEL_BLOCK`] for wide layers (accumulators of up to `2·TILE_FLOATS`), else all
+    /// channels and [`Planes::rows_per_tile`].
+    fn tiling(&self, o: usize) -> (usize, usize) {
+        if o * self.g.c < CHANNEL_BLOCKS_FROM || o <= CHANNEL_BLOCK {
+            return (o.max(1), self.rows_per_tile(o).clamp(1, self.g.ho.max(1)));
+        }
+        let rows = (2 * TILE_FLOATS) / (CHANNEL_BLOCK * self.wq).max(1);
+        (CHANNEL_BLOCK, rows.clamp(1, self.g.ho.max(1)))
+    }
+
     /// Rows of output per tile: each tile's `O x rows·Wq` accumulator within [`TILE_FLOATS`]
     /// where tiles stay [`MIN_TILE_COLUMNS`] wide, the tile count a multiple of rayon's thread count, preferably one
     /// that divides the rows evenly (so every thread gets the same number of rows).
@@ -150,14 +161,34 @@ impl Planes {
 /// 0.13 s in 4-row tiles, 0.10 s in 8-row and 0.085 s in 16-row ones.
 const MIN_TILE_COLUMNS: usize = 512;
 
+/// `O·C` from which tiles split the output channels into blocks of [`CHANNEL_BLOCK`] rather
+/// than the rows: each block packs its rows of every tap's weights once, where row tiles each
+/// packed all of them. The RPN's 1024-channel 3x3 convolution (2 threads, alternating runs):
+/// 0.080 / 0.091 / 0.083 s in four 256-channel blocks of all 32 rows, 0.116 / 0.122 / 0.084 s
+/// in two 16-row tiles of all channels.
+const CHANNEL_BLOCKS_FROM: usize = 512 * 512;
+
+/// Output channels per block, see [`CHANNEL_BLOCKS_FROM`].
+const CHANNEL_BLOCK: usize = 256;
+
 /// Accumulator floats per tile: 1 MiB, about what one core's L2 keeps next to the operands'
 /// packed panels.
 const TILE_FLOATS: usize = 1 << 18;
+
+thread_local! {
+    /// Each thread's tile accumulator, kept between tiles and calls: the first tap's
+    /// product overwrites it, so it needs no zeroing (a fresh `vec![0.0; n]` per tile
+    /// cost a memset of every output once more).
+    static TILE: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
 
 /// One tile of the output: image `image`, output rows `r0..r0 + rows`, one slice of `rows·W'`
 /// values per output channel.
 struct Tile<'a> {
     image: usize,
+    /// First output channel and how many.
+    o0: usize,
+    on: usize,
     r0: usize,
     rows: usize,
     outs: Vec<&'a mut [f32]>,
@@ -190,29 +221,37 @@ pub(super) fn forward(
     assert_eq!(weight.len(), o * g.c * taps, "tap_conv: weight size");
     let chw = g.c * g.h * g.w;
     let planes: Vec<Cow<[f32]>> = (0..n).map(|i| p.fill(&x[i * chw..][..chw])).collect();
-    let (positions, rows_per_tile) = (g.ho * g.wo, p.rows_per_tile(o));
-    let tiles_per_image = g.ho.div_ceil(rows_per_tile.max(1));
+    let positions = g.ho * g.wo;
+    let (o_block, rows_per_tile) = p.tiling(o);
+    let row_tiles = g.ho.div_ceil(rows_per_tile);
+    let o_blocks = o.div_ceil(o_block.max(1));
     let mut y = vec![0.0f32; n * o * positions];
-    let mut tiles: Vec<Tile> = (0..n * tiles_per_image)
-        .map(|t| {
-            let (image, k) = (t / tiles_per_image, t % tiles_per_image);
-            let r0 = k * rows_per_tile;
-            Tile {
-                image,
-                r0,
-                rows: rows_per_tile.min(g.ho - r0),
-                outs: Vec::with_capacity(o),
+    // Tiles image-major, then channel block, then rows.
+    let mut tiles: Vec<Tile> = Vec::with_capacity(n * o_blocks * row_tiles);
+    for image in 0..n {
+        for b in 0..o_blocks {
+            for k in 0..row_tiles {
+                let (o0, r0) = (b * o_block, k * rows_per_tile);
+                tiles.push(Tile {
+                    image,
+                    o0,
+                    on: o_block.min(o - o0),
+                    r0,
+                    rows: rows_per_tile.min(g.ho - r0),
+                    outs: Vec::with_capacity(o_block),
+                });
             }
-        })
-        .collect();
+        }
+    }
     if let Epilogue::AddRelu(r) = then {
         assert_eq!(r.len(), y.len(), "tap_conv: residual size");
     }
     if positions > 0 {
         for (index, channel) in y.chunks_mut(positions).enumerate() {
-            let image = index / o;
+            let (image, oc) = (index / o, index % o);
+            let first = (image * o_blocks + oc / o_block) * row_tiles;
             let mut rest = channel;
-            for tile in &mut tiles[image * tiles_per_image..][..tiles_per_image] {
+            for tile in &mut tiles[first..][..row_tiles] {
                 let (head, tail) = rest.split_at_mut(tile.rows * g.wo);
                 tile.outs.push(head);
                 rest = tail;
@@ -222,56 +261,62 @@ pub(super) fn forward(
     tiles.into_par_iter().for_each(|tile| {
         let len = tile.rows * p.wq;
         let e0 = tile.r0 * p.wq;
-        let mut acc = vec![0.0f32; o * len];
-        for i in 0..g.kh {
-            for j in 0..g.kw {
-                // Tap t of every (o, c): the weight's own layout, read with stride `taps` (a
-                // tap-major copy cost the RPN's 38 MB weight 0.02 s, more than the strided
-                // packing saves).
-                let t = i * g.kw + j;
-                let w_tap = View {
-                    offset: t,
-                    rows: o,
-                    cols: g.c,
-                    row_stride: g.c * taps,
-                    col_stride: taps,
-                };
-                matmul(
-                    (&mut acc, View::rows(0, o, len, len)),
-                    (weight, w_tap),
-                    (&planes[tile.image], p.tap_view(i, j, e0, len)),
-                    t > 0,
-                    Threads::One,
-                );
+        TILE.with_borrow_mut(|buffer| {
+            if buffer.len() < tile.on * len {
+                buffer.resize(tile.on * len, 0.0);
             }
-        }
-        let rectify = |v: f32| if v < 0.0 { 0.0 } else { v };
-        for (oc, out) in tile.outs.into_iter().enumerate() {
-            let b = bias[oc];
-            for r in 0..tile.rows {
-                let src = &acc[oc * len + r * p.wq..][..g.wo];
-                let dst = &mut out[r * g.wo..][..g.wo];
-                match then {
-                    Epilogue::None => {
-                        for (d, s) in dst.iter_mut().zip(src) {
-                            *d = s + b;
+            let acc = &mut buffer[..tile.on * len];
+            for i in 0..g.kh {
+                for j in 0..g.kw {
+                    // Tap t of every (o, c): the weight's own layout, read with stride `taps` (a
+                    // tap-major copy cost the RPN's 38 MB weight 0.02 s, more than the strided
+                    // packing saves).
+                    let t = i * g.kw + j;
+                    let w_tap = View {
+                        offset: tile.o0 * g.c * taps + t,
+                        rows: tile.on,
+                        cols: g.c,
+                        row_stride: g.c * taps,
+                        col_stride: taps,
+                    };
+                    matmul(
+                        (&mut *acc, View::rows(0, tile.on, len, len)),
+                        (weight, w_tap),
+                        (&planes[tile.image], p.tap_view(i, j, e0, len)),
+                        t > 0,
+                        Threads::One,
+                    );
+                }
+            }
+            let rectify = |v: f32| if v < 0.0 { 0.0 } else { v };
+            for (k, out) in tile.outs.into_iter().enumerate() {
+                let (oc, acc_row) = (tile.o0 + k, k);
+                let b = bias[oc];
+                for r in 0..tile.rows {
+                    let src = &acc[acc_row * len + r * p.wq..][..g.wo];
+                    let dst = &mut out[r * g.wo..][..g.wo];
+                    match then {
+                        Epilogue::None => {
+                            for (d, s) in dst.iter_mut().zip(src) {
+                                *d = s + b;
+                            }
                         }
-                    }
-                    Epilogue::Relu => {
-                        for (d, s) in dst.iter_mut().zip(src) {
-                            *d = rectify(s + b);
+                        Epilogue::Relu => {
+                            for (d, s) in dst.iter_mut().zip(src) {
+                                *d = rectify(s + b);
+                            }
                         }
-                    }
-                    Epilogue::AddRelu(residual) => {
-                        let at = (tile.image * o + oc) * positions + (tile.r0 + r) * g.wo;
-                        let res = &residual[at..][..g.wo];
-                        for ((d, s), r) in dst.iter_mut().zip(src).zip(res) {
-                            *d = rectify(s + b + r);
+                        Epilogue::AddRelu(residual) => {
+                            let at = (tile.image * o + oc) * positions + (tile.r0 + r) * g.wo;
+                            let res = &residual[at..][..g.wo];
+                            for ((d, s), r) in dst.iter_mut().zip(src).zip(res) {
+                                *d = rectify(s + b + r);
+                            }
                         }
                     }
                 }
             }
-        }
+        });
     });
     y
 }
@@ -609,6 +654,30 @@ mod tests {
         let y = forward(&[f32::NAN, -1.0], 1, &[1.0], &[0.0], &g, Epilogue::Relu);
         assert!(y[0].is_nan());
         assert_eq!(y[1], 0.0);
+    }
+
+    #[test]
+    fn wide_layers_tile_by_channel_blocks() {
+        // The RPN's 3x3 1024 -> 1024 at 32x32: four 256-channel blocks of all 32 rows; layer3's
+        // 3x3 256 -> 256 keeps all channels in row tiles.
+        let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+        let rpn = Geometry::new([1, 1024, 32, 32], [1024, 1024, 3, 3], &options);
+        assert_eq!(Planes::new(&rpn).tiling(1024), (CHANNEL_BLOCK, 32));
+        let l3 = Geometry::new([1, 256, 32, 32], [256, 256, 3, 3], &options);
+        let (channels, _) = Planes::new(&l3).tiling(256);
+        assert_eq!(channels, 256);
+        // And a block count that does not divide the channels still covers them all (the
+        // forward test has no wide layer; this one checks values against the definition).
+        let odd = Geometry::new([1, 520, 3, 3], [600, 520, 1, 1], &options);
+        let (channels, _) = Planes::new(&odd).tiling(600);
+        assert_eq!(channels, CHANNEL_BLOCK);
+        let x: Vec<f32> = (0..520 * 9).map(|v| ((v * 7) % 11) as f32 - 5.0).collect();
+        let w: Vec<f32> = (0..600 * 520).map(|v| ((v * 5) % 7) as f32 - 3.0).collect();
+        let b: Vec<f32> = (0..600).map(|v| (v % 3) as f32).collect();
+        assert_eq!(
+            forward(&x, 1, &w, &b, &odd, Epilogue::None),
+            naive(&x, 1, &w, &b, &odd)
+        );
     }
 
     #[test]
