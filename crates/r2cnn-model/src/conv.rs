@@ -55,7 +55,7 @@ pub fn forward_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     // stream, so the order of `val()` calls decides a seeded model's values.
     let weight = conv.weight.val();
     let bias = conv.bias.as_ref().map(|b| b.val());
-    forward_then(conv, x, weight, bias, Then::Relu)
+    forward_then(conv, x, weight, None, bias, Then::Relu)
 }
 
 /// The convolution `conv` describes (stride, padding, dilation, groups) with `weight` and
@@ -107,15 +107,19 @@ pub enum Then {
     AddRelu(Tensor<4>),
 }
 
-/// `then` applied to [`forward_with`]`(conv, x, weight, bias)`. On flex, when no input is
-/// tracked by autodiff (inference, frozen stages), the convolution — 1x1 kernels included —
-/// goes through [`crate::ops::gemm_conv2d`] / [`crate::ops::conv2d_relu`], which add the bias,
-/// the residual and the ReLU in the convolution's own output pass instead of one more pass
-/// over memory each. Tracked inputs keep the differentiable steps.
+/// `then` applied to [`forward_with`]`(conv, x, weight·scale, bias)` (`scale: [O]` per output
+/// channel, a frozen batch norm's; none: 1). On flex, when no input is tracked by autodiff
+/// (inference, frozen stages), the convolution — 1x1 kernels included — goes through
+/// [`crate::ops::conv2d_scaled`], which applies the scale, the bias, the residual and the ReLU
+/// in the convolution's own output pass instead of one more pass over the weights or the
+/// output each. Tracked inputs keep the differentiable steps (the scale folded into the
+/// weight: one product over the weights instead of a product and a sum over every activation,
+/// in the forward and in the backward pass).
 pub fn forward_then(
     conv: &Conv2d,
     x: Tensor<4>,
     weight: Tensor<4>,
+    scale: Option<Tensor<1>>,
     bias: Option<Tensor<1>>,
     then: Then,
 ) -> Tensor<4> {
@@ -125,17 +129,25 @@ pub fn forward_then(
     let plain = conv.groups == 1 && conv.dilation == [1, 1] && top == bottom && left == right;
     let tracked = x.is_tracked()
         || weight.is_tracked()
+        || scale.as_ref().is_some_and(Tensor::is_tracked)
         || bias.as_ref().is_some_and(Tensor::is_tracked)
         || matches!(&then, Then::AddRelu(r) if r.is_tracked());
     if plain && !tracked && ops::supported(&x) {
         let options = ConvOptions::new(conv.stride, [top, left], conv.dilation, conv.groups);
-        let bias = bias.unwrap_or_else(|| Tensor::zeros([cout], &weight.device()));
-        return match then {
-            Then::Nothing => ops::gemm_conv2d(x, weight, bias, options),
-            Then::Relu => ops::conv2d_relu(x, weight, bias, None, options),
-            Then::AddRelu(r) => ops::conv2d_relu(x, weight, bias, Some(r), options),
+        let device = weight.device();
+        let scale = scale.unwrap_or_else(|| Tensor::ones([cout], &device));
+        let bias = bias.unwrap_or_else(|| Tensor::zeros([cout], &device));
+        let (residual, relu) = match then {
+            Then::Nothing => (None, false),
+            Then::Relu => (None, true),
+            Then::AddRelu(r) => (Some(r), true),
         };
+        return ops::conv2d_scaled(x, weight, scale, bias, residual, relu, options);
     }
+    let weight = match scale {
+        Some(s) => weight * s.reshape([cout, 1, 1, 1]),
+        None => weight,
+    };
     let y = forward_with(conv, x, weight, bias);
     match then {
         Then::Nothing => y,
@@ -326,10 +338,11 @@ mod tests {
 
     #[test]
     fn fused_relu_and_residual_match_the_separate_steps() {
-        // Outside autodiff graphs (flex) the ReLU and the residual sum run in the
-        // convolution's output pass; inside (tracked input) they are separate steps. Both
-        // against Burn's conv2d + add + relu, for the fused paths (16+ input channels: 1x1 and
-        // 3x3, strides 1 and 2) and the fallback (3 channels, the stem's 7x7).
+        // Outside autodiff graphs (flex) the per-channel scale, the ReLU and the residual sum
+        // run in the convolution's output pass; inside (tracked input) they are separate
+        // steps. Both against Burn's conv2d (weight times scale) + add + relu, for the fused
+        // paths (16+ input channels: 1x1 and 3x3, strides 1 and 2) and the fallback (3
+        // channels, the stem's 7x7), with and without a scale.
         for (c, o, k, side, stride, pad) in [
             (16, 6, 1, 9, 1, 0),
             (16, 6, 1, 9, 2, 0),
@@ -344,38 +357,61 @@ mod tests {
             let ad = Device::flex().autodiff();
             let layer = conv.init(&flex);
             let x = Tensor::<4>::random([2, c, side, side], Distribution::Normal(0.0, 1.0), &flex);
-            let want = layer.forward(x.clone());
-            let residual = Tensor::<4>::random(want.dims(), Distribution::Normal(0.0, 1.0), &flex);
-            let relu = burn::tensor::activation::relu;
-            let cases = [
-                (Then::Nothing, want.clone()),
-                (Then::Relu, relu(want.clone())),
-                (
-                    Then::AddRelu(residual.clone()),
-                    relu(want + residual.clone()),
-                ),
-            ];
-            for (then, want) in cases {
-                let got = forward_then(
-                    &layer,
-                    x.clone(),
-                    layer.weight.val(),
-                    layer.bias.as_ref().map(|b| b.val()),
-                    then.clone(),
-                );
-                let tol = Tolerance::rel_abs(1e-4, 1e-4);
-                got.to_data().assert_approx_eq::<f32>(&want.to_data(), tol);
-                // The tracked composition gives the same values.
-                let tracked_layer = conv.init(&ad).load_record(layer.clone().into_record());
-                let then = match then {
-                    Then::AddRelu(r) => Then::AddRelu(Tensor::from_data(r.to_data(), &ad)),
-                    other => other,
+            let options = ConvOptions::new([stride; 2], [pad; 2], [1, 1], 1);
+            let bias = layer.bias.as_ref().map(|b| b.val());
+            for scale in [
+                None,
+                Some(Tensor::<1>::random(
+                    [o],
+                    Distribution::Uniform(0.5, 2.0),
+                    &flex,
+                )),
+            ] {
+                let w = match &scale {
+                    Some(s) => layer.weight.val() * s.clone().reshape([o, 1, 1, 1]),
+                    None => layer.weight.val(),
                 };
-                let xt = Tensor::<4>::from_data(x.to_data(), &ad).require_grad();
-                let bias = tracked_layer.bias.as_ref().map(|b| b.val());
-                let got = forward_then(&tracked_layer, xt, tracked_layer.weight.val(), bias, then);
-                assert!(got.is_tracked());
-                got.to_data().assert_approx_eq::<f32>(&want.to_data(), tol);
+                let want = conv2d(x.clone(), w, bias.clone(), options.clone());
+                let residual =
+                    Tensor::<4>::random(want.dims(), Distribution::Normal(0.0, 1.0), &flex);
+                let relu = burn::tensor::activation::relu;
+                let cases = [
+                    (Then::Nothing, want.clone()),
+                    (Then::Relu, relu(want.clone())),
+                    (
+                        Then::AddRelu(residual.clone()),
+                        relu(want + residual.clone()),
+                    ),
+                ];
+                for (then, want) in cases {
+                    let w = layer.weight.val();
+                    let got = forward_then(
+                        &layer,
+                        x.clone(),
+                        w,
+                        scale.clone(),
+                        bias.clone(),
+                        then.clone(),
+                    );
+                    let tol = Tolerance::rel_abs(1e-4, 1e-4);
+                    got.to_data().assert_approx_eq::<f32>(&want.to_data(), tol);
+                    // The tracked composition gives the same values.
+                    let tracked_layer = conv.init(&ad).load_record(layer.clone().into_record());
+                    let on_ad = |t: Tensor<4>| Tensor::<4>::from_data(t.to_data(), &ad);
+                    let then = match then {
+                        Then::AddRelu(r) => Then::AddRelu(on_ad(r)),
+                        other => other,
+                    };
+                    let xt = on_ad(x.clone()).require_grad();
+                    let bias_t = tracked_layer.bias.as_ref().map(|b| b.val());
+                    let scale_t = scale
+                        .as_ref()
+                        .map(|s| Tensor::<1>::from_data(s.to_data(), &ad));
+                    let w = tracked_layer.weight.val();
+                    let got = forward_then(&tracked_layer, xt, w, scale_t, bias_t, then);
+                    assert!(got.is_tracked());
+                    got.to_data().assert_approx_eq::<f32>(&want.to_data(), tol);
+                }
             }
         }
     }

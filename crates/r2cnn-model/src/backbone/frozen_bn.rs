@@ -71,11 +71,12 @@ impl FrozenBatchNorm2d {
     }
 
     /// `self.forward(conv.forward(x))`, with the frozen batch norm folded into the
-    /// convolution: `conv(x; w·scale) + (b·scale + shift)`. The fold costs one product over
-    /// the (small) weights instead of a product and a sum over the (large) output, in the
-    /// forward and again in the backward pass; the weights still get their gradient through
-    /// the product. Group norm (statistics of the output) falls back to the two steps. The
-    /// convolution itself is [`crate::conv::forward_with`].
+    /// convolution: `conv(x; w)·scale + (b·scale + shift)`, through
+    /// [`crate::conv::forward_then`] — outside autodiff graphs on flex the scale is applied in
+    /// the convolution's output pass; in a tracked graph it multiplies the (small) weights, one
+    /// product instead of a product and a sum over the (large) output, in the forward and again
+    /// in the backward pass, the weights still getting their gradient through it. Group norm
+    /// (statistics of the output) falls back to the two steps.
     ///
     /// # Shapes
     /// `[N, Cin, H, W] → [N, C, H', W']`
@@ -96,13 +97,12 @@ impl FrozenBatchNorm2d {
             };
         }
         let (scale, shift) = self.scale_shift();
-        let cout = scale.dims()[0];
-        let weight = conv.weight.val() * scale.clone().reshape([cout, 1, 1, 1]);
+        let weight = conv.weight.val();
         let bias = match &conv.bias {
-            Some(b) => b.val() * scale + shift,
+            Some(b) => b.val() * scale.clone() + shift,
             None => shift,
         };
-        crate::conv::forward_then(conv, x, weight, Some(bias), then)
+        crate::conv::forward_then(conv, x, weight, Some(scale), Some(bias), then)
     }
 
     /// # Shapes

@@ -70,12 +70,13 @@ pub(super) enum Then {
     AddRelu(FlexTensor),
 }
 
-/// `conv2d(x, weight, bias, options)` on flex, then `then`: the shifted-tap products of
-/// [`super::tap_conv`] from [`TAP_PRODUCTS_FROM_CHANNELS`] input channels, Burn's `conv2d`
-/// below.
+/// `conv2d(x, weight, options)·scale + bias` (per output channel; no scale: 1) on flex, then
+/// `then`: the shifted-tap products of [`super::tap_conv`] from [`TAP_PRODUCTS_FROM_CHANNELS`]
+/// input channels, Burn's `conv2d` below.
 pub(super) fn forward(
     x: FlexTensor,
     weight: FlexTensor,
+    scale: Option<FlexTensor>,
     bias: FlexTensor,
     options: &ConvOptions<2>,
     then: Then,
@@ -84,6 +85,10 @@ pub(super) fn forward(
     let g = Geometry::new(xd, wd, options);
     let (n, o) = (xd[0], wd[0]);
     if g.c < TAP_PRODUCTS_FROM_CHANNELS {
+        let weight = match scale {
+            Some(s) => Flex::float_mul(weight, Flex::float_reshape(s, [o, 1, 1, 1].into())),
+            None => weight,
+        };
         let y = Flex::conv2d(x, weight, Some(bias), options.clone());
         return match then {
             Then::None => y,
@@ -92,6 +97,15 @@ pub(super) fn forward(
         };
     }
     let (x, weight, bias) = (contiguous(x), contiguous(weight), contiguous(bias));
+    let scale = scale.map(contiguous);
+    let ones;
+    let scale = match &scale {
+        Some(s) => f32s(s),
+        None => {
+            ones = vec![1.0f32; o];
+            &ones
+        }
+    };
     let (relu, residual) = match then {
         Then::None => (false, None),
         Then::Relu => (true, None),
@@ -102,7 +116,8 @@ pub(super) fn forward(
         (None, true) => Epilogue::Relu,
         (None, false) => Epilogue::None,
     };
-    let y = super::tap_conv::forward(f32s(&x), n, f32s(&weight), f32s(&bias), &g, epilogue);
+    let (x, w, b) = (f32s(&x), f32s(&weight), f32s(&bias));
+    let y = super::tap_conv::forward(x, n, w, scale, b, &g, epilogue);
     from_vec(y, vec![n, o, g.ho, g.wo])
 }
 
@@ -173,6 +188,7 @@ pub(super) fn autodiff<C: CheckpointStrategy>(
             let output = forward(
                 x.into_primitive(),
                 weight.into_primitive(),
+                None,
                 bias.into_primitive(),
                 &options,
                 Then::None,
@@ -182,6 +198,7 @@ pub(super) fn autodiff<C: CheckpointStrategy>(
         OpsKind::UnTracked(prep) => prep.finish(forward(
             x.into_primitive(),
             weight.into_primitive(),
+            None,
             bias.into_primitive(),
             &options,
             Then::None,
@@ -200,52 +217,73 @@ impl<const N: usize> Backward<Flex, N> for FusedUntracked {
     fn backward(self, _: Ops<(), N>, _: &mut Gradients, _: &mut Checkpointer) {}
 }
 
-/// The fused ops on `Autodiff<Flex, C>`: `relu(conv2d(x, weight, bias) [+ residual])` in one
-/// output pass when nothing is tracked; otherwise the tracked op above, Burn's addition and
+/// The fused ops on `Autodiff<Flex, C>`: `conv2d(x, weight)·scale + bias [+ residual]`,
+/// rectified if `relu` (always with a residual), in one output pass when nothing is tracked;
+/// otherwise the weight times the scale, the tracked op above, Burn's addition and
 /// [`super::R2cnnOps::relu_keeping_output`], each with its own backward step.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn fused_autodiff<C: CheckpointStrategy>(
     x: FloatTensor<Autodiff<Flex, C>>,
     weight: FloatTensor<Autodiff<Flex, C>>,
+    scale: FloatTensor<Autodiff<Flex, C>>,
     bias: FloatTensor<Autodiff<Flex, C>>,
     residual: Option<FloatTensor<Autodiff<Flex, C>>>,
+    relu: bool,
     options: ConvOptions<2>,
 ) -> FloatTensor<Autodiff<Flex, C>> {
     type Ad<C> = Autodiff<Flex, C>;
-    let relu = <Ad<C> as super::R2cnnOps>::relu_keeping_output;
-    let fused = |x: FloatTensor<Ad<C>>, w: FloatTensor<Ad<C>>, b: FloatTensor<Ad<C>>, then| {
-        forward(
+    type Float<C> = FloatTensor<Ad<C>>;
+    let fused = |x: Float<C>, w: Float<C>, s: Float<C>, b: Float<C>, then| {
+        let (x, w, s, b) = (
             x.into_primitive(),
             w.into_primitive(),
+            s.into_primitive(),
             b.into_primitive(),
-            &options,
-            then,
-        )
+        );
+        forward(x, w, Some(s), b, &options, then)
+    };
+    // The tracked composition.
+    let composed = |x: Float<C>, w: Float<C>, s: Float<C>, b: Float<C>, r: Option<Float<C>>| {
+        let o = dims4(&w.clone().into_primitive())[0];
+        let s = <Ad<C> as FloatTensorOps<Ad<C>>>::float_reshape(s, [o, 1, 1, 1].into());
+        let w = <Ad<C> as FloatTensorOps<Ad<C>>>::float_mul(w, s);
+        let add = r.is_some();
+        let mut y = autodiff::<C>(x, w, b, options.clone());
+        if let Some(r) = r {
+            y = <Ad<C> as FloatTensorOps<Ad<C>>>::float_add(y, r);
+        }
+        if relu || add {
+            y = <Ad<C> as super::R2cnnOps>::relu_keeping_output(y);
+        }
+        y
     };
     match residual {
         None => match FusedUntracked
-            .prepare::<C>([x.node(), weight.node(), bias.node()])
+            .prepare::<C>([x.node(), weight.node(), scale.node(), bias.node()])
             .compute_bound()
             .stateful()
         {
-            OpsKind::UnTracked(prep) => prep.finish(fused(x, weight, bias, Then::Relu)),
+            OpsKind::UnTracked(prep) => {
+                let then = if relu { Then::Relu } else { Then::None };
+                prep.finish(fused(x, weight, scale, bias, then))
+            }
             OpsKind::Tracked(prep) => {
                 drop(prep);
-                relu(autodiff::<C>(x, weight, bias, options.clone()))
+                composed(x, weight, scale, bias, None)
             }
         },
         Some(r) => match FusedUntracked
-            .prepare::<C>([x.node(), weight.node(), bias.node(), r.node()])
+            .prepare::<C>([x.node(), weight.node(), scale.node(), bias.node(), r.node()])
             .compute_bound()
             .stateful()
         {
             OpsKind::UnTracked(prep) => {
                 let then = Then::AddRelu(r.into_primitive());
-                prep.finish(fused(x, weight, bias, then))
+                prep.finish(fused(x, weight, scale, bias, then))
             }
             OpsKind::Tracked(prep) => {
                 drop(prep);
-                let y = autodiff::<C>(x, weight, bias, options.clone());
-                relu(<Ad<C> as FloatTensorOps<Ad<C>>>::float_add(y, r))
+                composed(x, weight, scale, bias, Some(r))
             }
         },
     }

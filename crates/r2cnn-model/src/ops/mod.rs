@@ -4,9 +4,10 @@
 //! - [`gemm_conv2d`]: a convolution as one product over im2col columns written by a plain
 //!   loop, whose backward pass keeps only its input and weight and rebuilds the columns
 //!   image by image (`gemm_conv`);
-//! - [`conv2d_relu`]: the convolution with the ReLU (and a residual sum before it) that
-//!   follows it, in the convolution's own output pass outside autodiff graphs (inference,
-//!   frozen stages); tracked inputs take the convolution op, the sum and [`relu`] in turn;
+//! - [`conv2d_scaled`]: the convolution with what follows it — a per-channel scale (a frozen
+//!   batch norm), the bias, a residual sum, a ReLU — in the convolution's own output pass
+//!   outside autodiff graphs (inference, frozen stages); tracked inputs take the scaled
+//!   weight, the convolution op, the sum and [`relu`] in turn;
 //! - [`relu`]: a ReLU whose backward pass keeps its *output*. Burn's ReLU keeps its input,
 //!   which nothing else needs — the next layer keeps the output — so every rectified tensor
 //!   of a trainable layer was held twice until its gradient was computed; and the input,
@@ -53,25 +54,29 @@ pub trait R2cnnOps: Backend {
         options: ConvOptions<2>,
     ) -> FloatTensor<Self>;
 
-    /// `relu(conv2d(x, weight, bias, options))`: one output pass outside autodiff graphs.
+    /// `conv2d(x, weight, options)·scale + bias` (`scale: [O]` per output channel, a frozen
+    /// batch norm's), rectified if `relu`: one output pass outside autodiff graphs.
     ///
     /// # Shapes
     /// as [`R2cnnOps::gemm_conv2d`]
-    fn conv2d_relu(
+    fn conv2d_scaled(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         options: ConvOptions<2>,
+        relu: bool,
     ) -> FloatTensor<Self>;
 
-    /// `relu(conv2d(x, weight, bias, options) + residual)`: one output pass outside autodiff
-    /// graphs.
+    /// `relu(conv2d(x, weight, options)·scale + bias + residual)`: one output pass outside
+    /// autodiff graphs.
     ///
     /// # Shapes
     /// as [`R2cnnOps::gemm_conv2d`], `residual` the output's shape
-    fn conv2d_add_relu(
+    fn conv2d_scaled_add_relu(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         residual: FloatTensor<Self>,
         options: ConvOptions<2>,
@@ -95,27 +100,35 @@ impl R2cnnOps for Flex {
         bias: FloatTensor<Self>,
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
-        gemm_conv::forward(x, weight, bias, &options, gemm_conv::Then::None)
+        gemm_conv::forward(x, weight, None, bias, &options, gemm_conv::Then::None)
     }
 
-    fn conv2d_relu(
+    fn conv2d_scaled(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         options: ConvOptions<2>,
+        relu: bool,
     ) -> FloatTensor<Self> {
-        gemm_conv::forward(x, weight, bias, &options, gemm_conv::Then::Relu)
+        let then = if relu {
+            gemm_conv::Then::Relu
+        } else {
+            gemm_conv::Then::None
+        };
+        gemm_conv::forward(x, weight, Some(scale), bias, &options, then)
     }
 
-    fn conv2d_add_relu(
+    fn conv2d_scaled_add_relu(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         residual: FloatTensor<Self>,
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
         let then = gemm_conv::Then::AddRelu(residual);
-        gemm_conv::forward(x, weight, bias, &options, then)
+        gemm_conv::forward(x, weight, Some(scale), bias, &options, then)
     }
 
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {
@@ -159,24 +172,23 @@ pub fn gemm_conv2d(
     ))
 }
 
-/// [`R2cnnOps::conv2d_relu`] (`residual: None`) or [`R2cnnOps::conv2d_add_relu`] on
-/// high-level tensors; the caller checks [`supported`] for `x`.
-pub fn conv2d_relu(
+/// [`R2cnnOps::conv2d_scaled`] (`residual: None`) or [`R2cnnOps::conv2d_scaled_add_relu`]
+/// on high-level tensors; the caller checks [`supported`] for `x`.
+pub fn conv2d_scaled(
     x: Tensor<4>,
     weight: Tensor<4>,
+    scale: Tensor<1>,
     bias: Tensor<1>,
     residual: Option<Tensor<4>>,
+    relu: bool,
     options: ConvOptions<2>,
 ) -> Tensor<4> {
-    let (x, weight, bias) = (
-        x.into_dispatch(),
-        weight.into_dispatch(),
-        bias.into_dispatch(),
-    );
+    let (x, w) = (x.into_dispatch(), weight.into_dispatch());
+    let (s, b) = (scale.into_dispatch(), bias.into_dispatch());
     Tensor::from_dispatch(match residual {
-        None => <Dispatch as R2cnnOps>::conv2d_relu(x, weight, bias, options),
+        None => <Dispatch as R2cnnOps>::conv2d_scaled(x, w, s, b, options, relu),
         Some(r) => {
-            <Dispatch as R2cnnOps>::conv2d_add_relu(x, weight, bias, r.into_dispatch(), options)
+            <Dispatch as R2cnnOps>::conv2d_scaled_add_relu(x, w, s, b, r.into_dispatch(), options)
         }
     })
 }
@@ -252,23 +264,27 @@ impl<C: CheckpointStrategy> R2cnnOps for Autodiff<Flex, C> {
         gemm_conv::autodiff::<C>(x, weight, bias, options)
     }
 
-    fn conv2d_relu(
+    fn conv2d_scaled(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         options: ConvOptions<2>,
+        relu: bool,
     ) -> FloatTensor<Self> {
-        gemm_conv::fused_autodiff::<C>(x, weight, bias, None, options)
+        gemm_conv::fused_autodiff::<C>(x, weight, scale, bias, None, relu, options)
     }
 
-    fn conv2d_add_relu(
+    fn conv2d_scaled_add_relu(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
+        scale: FloatTensor<Self>,
         bias: FloatTensor<Self>,
         residual: FloatTensor<Self>,
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
-        gemm_conv::fused_autodiff::<C>(x, weight, bias, Some(residual), options)
+        let r = Some(residual);
+        gemm_conv::fused_autodiff::<C>(x, weight, scale, bias, r, true, options)
     }
 
     fn relu_keeping_output(x: FloatTensor<Self>) -> FloatTensor<Self> {

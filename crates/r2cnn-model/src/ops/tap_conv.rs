@@ -205,12 +205,15 @@ pub(super) enum Epilogue<'a> {
     AddRelu(&'a [f32]),
 }
 
-/// `conv2d(x, weight) + bias` for `n` images `x: [N, C, H, W]`, `weight: [O, C, KH, KW]`,
-/// `bias: [O]`, all contiguous, then `then`. Returns `[N, O, H', W']`.
+/// `conv2d(x, weight)·scale + bias` (per output channel) for `n` images `x: [N, C, H, W]`,
+/// `weight: [O, C, KH, KW]`, `scale` and `bias: [O]`, all contiguous, then `then`. Returns
+/// `[N, O, H', W']`. (A frozen batch norm's scale applied here costs nothing; folded into the
+/// weight it is one more pass over every weight, every call.)
 pub(super) fn forward(
     x: &[f32],
     n: usize,
     weight: &[f32],
+    scale: &[f32],
     bias: &[f32],
     g: &Geometry,
     then: Epilogue,
@@ -219,6 +222,7 @@ pub(super) fn forward(
     let taps = g.kh * g.kw;
     let o = bias.len();
     assert_eq!(weight.len(), o * g.c * taps, "tap_conv: weight size");
+    assert_eq!(scale.len(), o, "tap_conv: scale size");
     let chw = g.c * g.h * g.w;
     let planes: Vec<Cow<[f32]>> = (0..n).map(|i| p.fill(&x[i * chw..][..chw])).collect();
     let positions = g.ho * g.wo;
@@ -291,26 +295,26 @@ pub(super) fn forward(
             let rectify = |v: f32| if v < 0.0 { 0.0 } else { v };
             for (k, out) in tile.outs.into_iter().enumerate() {
                 let (oc, acc_row) = (tile.o0 + k, k);
-                let b = bias[oc];
+                let (a, b) = (scale[oc], bias[oc]);
                 for r in 0..tile.rows {
                     let src = &acc[acc_row * len + r * p.wq..][..g.wo];
                     let dst = &mut out[r * g.wo..][..g.wo];
                     match then {
                         Epilogue::None => {
                             for (d, s) in dst.iter_mut().zip(src) {
-                                *d = s + b;
+                                *d = s * a + b;
                             }
                         }
                         Epilogue::Relu => {
                             for (d, s) in dst.iter_mut().zip(src) {
-                                *d = rectify(s + b);
+                                *d = rectify(s * a + b);
                             }
                         }
                         Epilogue::AddRelu(residual) => {
                             let at = (tile.image * o + oc) * positions + (tile.r0 + r) * g.wo;
                             let res = &residual[at..][..g.wo];
                             for ((d, s), r) in dst.iter_mut().zip(src).zip(res) {
-                                *d = rectify(s + b + r);
+                                *d = rectify(s * a + b + r);
                             }
                         }
                     }
@@ -580,10 +584,28 @@ mod tests {
             let b: Vec<f32> = (0..o).map(|v| v as f32 - 2.0).collect();
             let want = naive(&x, n, &wt, &b, &g);
             let case = format!("{n}x{c}x{h}x{w} k{k} s{s} p{pad}");
-            assert_eq!(forward(&x, n, &wt, &b, &g, Epilogue::None), want, "{case}");
+            let ones = vec![1.0f32; o];
+            assert_eq!(
+                forward(&x, n, &wt, &ones, &b, &g, Epilogue::None),
+                want,
+                "{case}"
+            );
+            // A per-channel scale multiplies the products before the bias.
+            let scale: Vec<f32> = (0..o).map(|v| (v % 3) as f32 - 1.0).collect();
+            let unbiased = naive(&x, n, &wt, &vec![0.0; o], &g);
+            let scaled: Vec<f32> = unbiased
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v * scale[(i / (g.ho * g.wo)) % o] + b[(i / (g.ho * g.wo)) % o])
+                .collect();
+            assert_eq!(
+                forward(&x, n, &wt, &scale, &b, &g, Epilogue::None),
+                scaled,
+                "{case}"
+            );
             let rectified: Vec<f32> = want.iter().map(|v| v.max(0.0)).collect();
             assert_eq!(
-                forward(&x, n, &wt, &b, &g, Epilogue::Relu),
+                forward(&x, n, &wt, &ones, &b, &g, Epilogue::Relu),
                 rectified,
                 "{case}"
             );
@@ -593,7 +615,7 @@ mod tests {
                 .zip(&residual)
                 .map(|(v, r)| (v + r).max(0.0))
                 .collect();
-            let got = forward(&x, n, &wt, &b, &g, Epilogue::AddRelu(&residual));
+            let got = forward(&x, n, &wt, &ones, &b, &g, Epilogue::AddRelu(&residual));
             assert_eq!(got, summed, "{case}");
         }
     }
@@ -621,7 +643,8 @@ mod tests {
                 .map(|v| ((v * 5) % 7) as f32 - 3.0)
                 .collect();
             let zero = vec![0.0f32; o];
-            let y = forward(&x, n, &wt, &zero, &g, Epilogue::None);
+            let ones = vec![1.0f32; o];
+            let y = forward(&x, n, &wt, &ones, &zero, &g, Epilogue::None);
             let dy: Vec<f32> = (0..y.len()).map(|v| ((v * 3) % 5) as f32 - 2.0).collect();
             let (dx, dw) = backward(&x, n, &wt, &dy, &g, true, true);
             let (dx, dw) = (dx.unwrap(), dw.unwrap());
@@ -637,7 +660,7 @@ mod tests {
             for cell in 0..h * w {
                 let mut xp = x.clone();
                 xp[cell] += 1.0;
-                let yp = forward(&xp, n, &wt, &zero, &g, Epilogue::None);
+                let yp = forward(&xp, n, &wt, &ones, &zero, &g, Epilogue::None);
                 let moved = dot(&yp, &dy) - dot(&y, &dy);
                 assert_eq!(moved, dx[cell] as f64, "{case}: dx[{cell}]");
             }
@@ -651,7 +674,15 @@ mod tests {
     fn relu_keeps_nan() {
         let options = ConvOptions::new([1, 1], [0, 0], [1, 1], 1);
         let g = Geometry::new([1, 1, 1, 2], [1, 1, 1, 1], &options);
-        let y = forward(&[f32::NAN, -1.0], 1, &[1.0], &[0.0], &g, Epilogue::Relu);
+        let y = forward(
+            &[f32::NAN, -1.0],
+            1,
+            &[1.0],
+            &[1.0],
+            &[0.0],
+            &g,
+            Epilogue::Relu,
+        );
         assert!(y[0].is_nan());
         assert_eq!(y[1], 0.0);
     }
@@ -675,7 +706,7 @@ mod tests {
         let w: Vec<f32> = (0..600 * 520).map(|v| ((v * 5) % 7) as f32 - 3.0).collect();
         let b: Vec<f32> = (0..600).map(|v| (v % 3) as f32).collect();
         assert_eq!(
-            forward(&x, 1, &w, &b, &odd, Epilogue::None),
+            forward(&x, 1, &w, &vec![1.0; 600], &b, &odd, Epilogue::None),
             naive(&x, 1, &w, &b, &odd)
         );
     }
