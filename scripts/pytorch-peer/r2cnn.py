@@ -254,10 +254,9 @@ class RoiHeads(nn.Module):
         self.sampling_ratio = cfg.sampling_ratio
         self.spatial_scale = 1.0 / cfg.stride
 
-    def forward(self, features, boxes):
-        """features [N, C4, H, W], boxes: N float32 [R_i, 4] -> logits [R, 2], hbox [R, 4],
-        rbox [R, 5], rows image-major."""
-        f = F.relu(self.reduce(features))
+    def pool(self, f, boxes):
+        """RoIAlign of the reduced features f at each pooled size, flattened and concatenated:
+        [R, C·Σ h·w] (roi_align.rs, RoiHeads::forward)."""
         pooled = [
             roi_align(
                 f,
@@ -269,7 +268,12 @@ class RoiHeads(nn.Module):
             ).flatten(1)
             for ph, pw in self.pooled_sizes
         ]
-        x = torch.cat(pooled, 1)
+        return torch.cat(pooled, 1)
+
+    def forward(self, features, boxes):
+        """features [N, C4, H, W], boxes: N float32 [R_i, 4] -> logits [R, 2], hbox [R, 4],
+        rbox [R, 5], rows image-major."""
+        x = self.pool(F.relu(self.reduce(features)), boxes)
         x = F.relu(self.fc1(x))
         x = F.relu(self.fc2(x))
         return self.cls_score(x), self.hbox_pred(x), self.rbox_pred(x)

@@ -31,7 +31,6 @@ def main():
 
     import torch
     import torch.nn.functional as F
-    from torchvision.ops import roi_align
 
     torch.set_num_threads(a.threads)
     torch.set_num_interop_threads(1)
@@ -74,20 +73,7 @@ def main():
         reduced = F.relu(rh.reduce(l3))
 
         def pooled():
-            return torch.cat(
-                [
-                    roi_align(
-                        reduced,
-                        [props.float()],
-                        output_size=(ph, pw),
-                        spatial_scale=rh.spatial_scale,
-                        sampling_ratio=rh.sampling_ratio,
-                        aligned=True,
-                    ).flatten(1)
-                    for ph, pw in rh.pooled_sizes
-                ],
-                1,
-            )
+            return rh.pool(reduced, [props.float()])
 
         flat = pooled()
         rows = [

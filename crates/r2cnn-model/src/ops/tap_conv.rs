@@ -559,31 +559,52 @@ mod tests {
         y
     }
 
+    /// `(N, C, O, H, W, kernel, stride, padding)`: kernels 1, 3, 7; strides 1 and 2 (odd
+    /// sizes, where a strided window ends short of the border); padding 0..3; one and two
+    /// images; an output smaller than the kernel.
+    const GEOMETRIES: &[[usize; 8]] = &[
+        [2, 3, 5, 9, 11, 3, 1, 1],
+        [1, 4, 3, 9, 8, 3, 2, 1],
+        [2, 3, 4, 15, 13, 7, 2, 3],
+        [1, 2, 3, 6, 6, 3, 1, 0],
+        [2, 5, 6, 7, 9, 1, 1, 0],
+        [1, 5, 7, 7, 9, 1, 2, 0],
+        [1, 3, 2, 2, 3, 3, 1, 1],
+    ];
+
+    /// One geometry's convolution with integer-valued input and weights (every sum exact in
+    /// f32, so comparisons can be exact), and its name for messages.
+    struct Case {
+        g: Geometry,
+        x: Vec<f32>,
+        wt: Vec<f32>,
+        case: String,
+    }
+
+    impl Case {
+        fn new([n, c, o, h, w, k, s, pad]: [usize; 8]) -> Self {
+            let options = ConvOptions::new([s, s], [pad, pad], [1, 1], 1);
+            Self {
+                g: Geometry::new([n, c, h, w], [o, c, k, k], &options),
+                x: (0..n * c * h * w)
+                    .map(|v| ((v * 7) % 11) as f32 - 5.0)
+                    .collect(),
+                wt: (0..o * c * k * k)
+                    .map(|v| ((v * 5) % 7) as f32 - 3.0)
+                    .collect(),
+                case: format!("{n}x{c}x{h}x{w} k{k} s{s} p{pad}"),
+            }
+        }
+    }
+
     #[test]
     fn matches_the_definition_for_every_geometry_of_the_network() {
-        // Kernels 1, 3, 7; strides 1 and 2 (odd sizes, where a strided window ends short of
-        // the border); padding 0..3; two images; integer-valued data so that each sum is
-        // exact in f32 and the comparison can be exact; with and without ReLU.
-        for (n, c, o, h, w, k, s, pad) in [
-            (2, 3, 5, 9, 11, 3, 1, 1),
-            (1, 4, 3, 9, 8, 3, 2, 1),
-            (2, 3, 4, 15, 13, 7, 2, 3),
-            (1, 2, 3, 6, 6, 3, 1, 0),
-            (2, 5, 6, 7, 9, 1, 1, 0),
-            (1, 5, 7, 7, 9, 1, 2, 0),
-            (1, 3, 2, 2, 3, 3, 1, 1),
-        ] {
-            let options = ConvOptions::new([s, s], [pad, pad], [1, 1], 1);
-            let g = Geometry::new([n, c, h, w], [o, c, k, k], &options);
-            let x: Vec<f32> = (0..n * c * h * w)
-                .map(|v| ((v * 7) % 11) as f32 - 5.0)
-                .collect();
-            let wt: Vec<f32> = (0..o * c * k * k)
-                .map(|v| ((v * 5) % 7) as f32 - 3.0)
-                .collect();
+        // Every GEOMETRIES case, exactly; with a scale, the ReLU and the residual sum.
+        for &geometry in GEOMETRIES {
+            let [n, _, o, ..] = geometry;
+            let Case { g, x, wt, case } = Case::new(geometry);
             let b: Vec<f32> = (0..o).map(|v| v as f32 - 2.0).collect();
             let want = naive(&x, n, &wt, &b, &g);
-            let case = format!("{n}x{c}x{h}x{w} k{k} s{s} p{pad}");
             let ones = vec![1.0f32; o];
             assert_eq!(
                 forward(&x, n, &wt, &ones, &b, &g, Epilogue::None),
@@ -624,24 +645,10 @@ mod tests {
     fn the_backward_pass_is_the_adjoint_of_the_forward_pass() {
         // conv(x, w) is bilinear: <conv(x, w), dy> = <x, dx> = <w, dw> for dx, dw the
         // backward pass's gradients of <conv(x, w), dy>. Integer-valued data keeps every sum
-        // exact, so the three must be equal, not close. Same geometries as the forward test.
-        for (n, c, o, h, w, k, s, pad) in [
-            (2, 3, 5, 9, 11, 3, 1, 1),
-            (1, 4, 3, 9, 8, 3, 2, 1),
-            (2, 3, 4, 15, 13, 7, 2, 3),
-            (1, 2, 3, 6, 6, 3, 1, 0),
-            (2, 5, 6, 7, 9, 1, 1, 0),
-            (1, 5, 7, 7, 9, 1, 2, 0),
-            (1, 3, 2, 2, 3, 3, 1, 1),
-        ] {
-            let options = ConvOptions::new([s, s], [pad, pad], [1, 1], 1);
-            let g = Geometry::new([n, c, h, w], [o, c, k, k], &options);
-            let x: Vec<f32> = (0..n * c * h * w)
-                .map(|v| ((v * 7) % 11) as f32 - 5.0)
-                .collect();
-            let wt: Vec<f32> = (0..o * c * k * k)
-                .map(|v| ((v * 5) % 7) as f32 - 3.0)
-                .collect();
+        // exact, so the three must be equal, not close.
+        for &geometry in GEOMETRIES {
+            let [n, _, o, h, w, _, _, _] = geometry;
+            let Case { g, x, wt, case } = Case::new(geometry);
             let zero = vec![0.0f32; o];
             let ones = vec![1.0f32; o];
             let y = forward(&x, n, &wt, &ones, &zero, &g, Epilogue::None);
@@ -651,7 +658,6 @@ mod tests {
             let dot = |a: &[f32], b: &[f32]| -> f64 {
                 a.iter().zip(b).map(|(a, b)| *a as f64 * *b as f64).sum()
             };
-            let case = format!("{n}x{c}x{h}x{w} k{k} s{s} p{pad}");
             assert_eq!(dot(&y, &dy), dot(&x, &dx), "{case}: input gradient");
             assert_eq!(dot(&y, &dy), dot(&wt, &dw), "{case}: weight gradient");
             // And each gradient is the definition's (a perturbed coordinate moves the output
