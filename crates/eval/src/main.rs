@@ -14,6 +14,7 @@ use eval::runner::evaluate;
 use eval::score::{Protocol, Scope, ScoreReport, protocols_table, score};
 use eval::{plot, write_atomic};
 use serde_json::json;
+use train::config::ConfigArgs;
 use train::predict::{Predictor, Which};
 
 #[derive(Parser, Debug)]
@@ -151,16 +152,8 @@ enum Command {
         /// `image` or `object`.
         #[arg(long)]
         split: String,
-        /// TOML overlay over the paper's defaults (without it and --dataset: cpu-small on the
-        /// embedded data).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// `key=value` overlays applied last (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Cornell dataset folder.
-        #[arg(long)]
-        dataset: Option<PathBuf>,
+        #[command(flatten)]
+        config: ConfigArgs,
         /// Folds to run (default 1..=5).
         #[arg(long, value_delimiter = ',')]
         folds: Option<Vec<usize>>,
@@ -439,18 +432,11 @@ fn dispatch(cmd: Command) -> Result<()> {
         Command::Crossval {
             split,
             config,
-            set,
-            dataset,
             folds,
             out,
             protocol,
         } => {
-            let mut cfg = train::config::from_command_line(config.as_deref(), dataset.as_deref())?;
-            cfg.data.split = split;
-            for s in &set {
-                cfg = cfg.set(s)?;
-            }
-            cfg.validate()?;
+            let cfg = config.resolve(|cfg| cfg.data.split = split)?;
             let folds = folds.unwrap_or_else(|| (1..=cfg.data.num_folds).collect());
             let cv = cross_validate(&cfg, &folds, &out, &protocol.protocol(), false)?;
             let title = format!("Cross validation ({}-wise)", cv.split);

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use train::config::TrainConfig;
+use train::config::{ConfigArgs, TrainConfig};
 use train::run::{RunOptions, run};
 
 #[derive(Parser, Debug)]
@@ -21,16 +21,8 @@ struct Cli {
     /// `image` or `object`.
     #[arg(long)]
     split: Option<String>,
-    /// TOML overlay over the paper's defaults (see configs/). Without --config and --dataset,
-    /// configs/cpu-small.toml on the embedded data.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// `key=value` overlays applied last, e.g. --set optim.epochs=10 (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
-    /// Cornell dataset folder (default: the embedded data/cornell-synth).
-    #[arg(long)]
-    dataset: Option<PathBuf>,
+    #[command(flatten)]
+    config: ConfigArgs,
     /// Run directory (default: runs/SPLIT-foldN-UNIXTIME).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -52,11 +44,9 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
         let path = dir.join("config.toml");
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("reading {}", path.display()))?;
-        if cli.config.is_some()
-            || !cli.set.is_empty()
+        if cli.config.any()
             || cli.fold.is_some()
             || cli.split.is_some()
-            || cli.dataset.is_some()
             || cli.device.is_some()
             || cli.devices.is_some()
         {
@@ -67,24 +57,20 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
         }
         return Ok(TrainConfig::default().overlay_toml(&text, &path.display().to_string())?);
     }
-    let mut cfg = train::config::from_command_line(cli.config.as_deref(), cli.dataset.as_deref())?;
-    if let Some(f) = cli.fold {
-        cfg.data.fold = f;
-    }
-    if let Some(s) = &cli.split {
-        cfg.data.split = s.clone();
-    }
-    if let Some(d) = &cli.device {
-        cfg.run.device = d.clone();
-    }
-    if let Some(d) = &cli.devices {
-        cfg.run.devices = d.clone();
-    }
-    for s in &cli.set {
-        cfg = cfg.set(s)?;
-    }
-    cfg.validate()?;
-    Ok(cfg)
+    cli.config.resolve(|cfg| {
+        if let Some(f) = cli.fold {
+            cfg.data.fold = f;
+        }
+        if let Some(s) = &cli.split {
+            cfg.data.split = s.clone();
+        }
+        if let Some(d) = &cli.device {
+            cfg.run.device = d.clone();
+        }
+        if let Some(d) = &cli.devices {
+            cfg.run.devices = d.clone();
+        }
+    })
 }
 
 fn main() -> ExitCode {

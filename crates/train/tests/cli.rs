@@ -47,6 +47,19 @@ fn smoke_run_from_the_command_line() {
     );
     let c = train::checkpoint::Checkpoint::read(&out.join("last.ckpt")).unwrap();
     assert_eq!(c.progress.global_step, 2);
+    // A resumed run keeps its own config: each config option is refused, not silently dropped.
+    for extra in [
+        &["--set", "optim.epochs=3"][..],
+        &["--config", "configs/ci-smoke.toml"],
+        &["--dataset", "elsewhere"],
+        &["--fold", "1"],
+    ] {
+        let (ok, _, err) = train(&[&["--resume", "--out", o][..], extra].concat());
+        assert!(
+            !ok && err.contains("drop the other config options"),
+            "{extra:?}: {err}"
+        );
+    }
 }
 
 #[test]
