@@ -4,11 +4,10 @@
 //! bad z.txt). One test per class; each asserts the message names the file (and line where
 //! there is one) and that the call returns an error instead of panicking.
 
-use cornell_data::split::{Folds, SplitConfig, SplitKind};
 use cornell_data::{CornellDataset, OpenOptions};
 use eval::predictions::Predictions;
 use eval::score::{Protocol, Scope, score};
-use r2grasp_tests::embedded_dataset;
+use r2grasp_tests::{object_folds, open_embedded};
 use train::checkpoint::Checkpoint;
 use train::config::TrainConfig;
 use train::run::{RunOptions, run};
@@ -69,17 +68,8 @@ fn fold_out_of_range() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("data.fold") && e.contains('6'), "{e}");
-    let ds = CornellDataset::open(&embedded_dataset(), &OpenOptions::default()).unwrap();
-    let folds = Folds::new(
-        &ds.ids(),
-        ds.objects(),
-        SplitConfig {
-            kind: SplitKind::Object,
-            num_folds: 5,
-            seed: 0,
-        },
-    )
-    .unwrap();
+    let ds = open_embedded();
+    let folds = object_folds(&ds);
     assert!(folds.test_ids(0).is_err() && folds.test_ids(6).is_err());
 }
 
@@ -115,7 +105,7 @@ fn dataset_folder_empty() {
 
 #[test]
 fn predictions_for_an_unknown_image_id() {
-    let ds = CornellDataset::open(&embedded_dataset(), &OpenOptions::default()).unwrap();
+    let ds = open_embedded();
     let p = Predictions::parse(
         r#"{"images": [{"id": "pcd9999", "grasps": [{"x": 1, "y": 2, "w": 3, "h": 4, "angle_deg": 0, "score": 1}]}]}"#,
         "preds.json",

@@ -3,10 +3,8 @@
 //! through the data pipeline.
 
 use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
-use cornell_data::split::{Folds, SplitConfig, SplitKind};
 use cornell_data::synth::{SynthConfig, render_scene};
-use cornell_data::{CornellDataset, OpenOptions};
-use r2grasp_tests::embedded_dataset;
+use r2grasp_tests::{object_folds, open_embedded};
 
 const RECORDED: SynthConfig = SynthConfig {
     images: 40,
@@ -14,13 +12,9 @@ const RECORDED: SynthConfig = SynthConfig {
     poses_per_object: 4,
 };
 
-fn open() -> CornellDataset {
-    CornellDataset::open(&embedded_dataset(), &OpenOptions::default()).expect("embedded data opens")
-}
-
 #[test]
 fn embedded_data_matches_the_generator() {
-    let ds = open();
+    let ds = open_embedded();
     assert_eq!(ds.samples().len(), RECORDED.images);
     for (i, sample) in ds.samples().iter().enumerate() {
         let scene = render_scene(&RECORDED, i);
@@ -44,17 +38,8 @@ fn embedded_data_matches_the_generator() {
 
 #[test]
 fn embedded_data_splits_object_wise_and_augments() {
-    let ds = open();
-    let folds = Folds::new(
-        &ds.ids(),
-        ds.objects(),
-        SplitConfig {
-            kind: SplitKind::Object,
-            num_folds: 5,
-            seed: 0,
-        },
-    )
-    .unwrap();
+    let ds = open_embedded();
+    let folds = object_folds(&ds);
     assert!(folds.warnings().is_empty());
     assert_eq!(folds.fold_sizes(), vec![8; 5]);
     let objects = ds.objects().unwrap();
