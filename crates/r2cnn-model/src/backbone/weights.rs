@@ -18,7 +18,8 @@
 use std::path::{Path, PathBuf};
 
 use burn::store::{
-    ApplyError, ApplyResult, ModuleSnapshot, PyTorchToBurnAdapter, PytorchStore, SafetensorsStore,
+    ApplyError, ApplyResult, KeyRemapper, ModuleSnapshot, ModuleStore, PyTorchToBurnAdapter,
+    PytorchStore, SafetensorsStore,
 };
 
 use super::ResNetC4;
@@ -93,6 +94,20 @@ fn ignored_key(key: &str) -> bool {
     key.starts_with("layer4.") || key.starts_with("fc.") || key.ends_with("num_batches_tracked")
 }
 
+/// torchvision's names for the projection shortcut (`downsample.0` / `.1`) to ours.
+fn torchvision_keys() -> KeyRemapper {
+    KeyRemapper::from_patterns(vec![
+        (r"\.downsample\.0\.", ".downsample.conv."),
+        (r"\.downsample\.1\.", ".downsample.bn."),
+    ])
+    .expect("the patterns are valid regular expressions")
+}
+
+/// Applies `store` to `backbone` (partially: the caller reports what is missing).
+fn apply(backbone: &mut ResNetC4, mut store: impl ModuleStore) -> Result<ApplyResult, String> {
+    backbone.load_from(&mut store).map_err(|e| e.to_string())
+}
+
 /// Loads a torchvision ResNet checkpoint into `backbone` and re-applies its freezing policy.
 pub fn load_torchvision(
     mut backbone: ResNetC4,
@@ -112,27 +127,21 @@ pub fn load_torchvision(
     }
     let result: ApplyResult = match ext.as_str() {
         "pth" | "pt" => {
-            let mut store = PytorchStore::from_file(path)
-                .with_key_remapping(r"\.downsample\.0\.", ".downsample.conv.")
-                .with_key_remapping(r"\.downsample\.1\.", ".downsample.bn.")
+            let store = PytorchStore::from_file(path)
+                .remap(torchvision_keys())
                 .map_indices_contiguous(false)
                 .validate(false)
                 .allow_partial(true);
-            backbone
-                .load_from(&mut store)
-                .map_err(|e| read(e.to_string()))?
+            apply(&mut backbone, store).map_err(read)?
         }
         "safetensors" => {
-            let mut store = SafetensorsStore::from_file(path)
+            let store = SafetensorsStore::from_file(path)
                 .with_from_adapter(PyTorchToBurnAdapter)
-                .with_key_remapping(r"\.downsample\.0\.", ".downsample.conv.")
-                .with_key_remapping(r"\.downsample\.1\.", ".downsample.bn.")
+                .remap(torchvision_keys())
                 .map_indices_contiguous(false)
                 .validate(false)
                 .allow_partial(true);
-            backbone
-                .load_from(&mut store)
-                .map_err(|e| read(e.to_string()))?
+            apply(&mut backbone, store).map_err(read)?
         }
         _ => {
             return Err(WeightsError::UnknownFormat {
