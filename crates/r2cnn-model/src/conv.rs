@@ -1,5 +1,6 @@
-//! Convolution as one matrix product over explicitly built columns (im2col), for the
-//! convolutions of the network whose weights train.
+//! Which path each convolution of the network takes (see [`forward_with`], [`forward_then`]),
+//! and convolution as one matrix product over explicitly built columns (im2col), the path of
+//! trainable convolutions that the flex ops do not take.
 //!
 //! Why not `burn::tensor::module::conv2d`: Burn's default backward pass computes the weight
 //! gradient as *another convolution* whose kernel is the output gradient (batch and channel
@@ -17,8 +18,9 @@
 //! the input: ResNet-50 at 512 px held about 94 MB more per training image (layer3's six 3x3
 //! convolutions and the RPN's), 130 MiB of peak RSS at batch 2. On flex, [`forward_with`]
 //! therefore sends every kernel larger than 1x1 to [`crate::ops::gemm_conv2d`] instead, an op
-//! with its own backward pass that keeps only the input and rebuilds the columns there;
-//! `conv2d_columns` stays the path of the other backends.
+//! with its own backward pass that keeps only the input and the weight and builds no columns
+//! (shifted-tap products, [`crate::ops`]); `conv2d_columns` stays the path of the other
+//! backends and of the tracked 1x1 convolutions.
 
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;

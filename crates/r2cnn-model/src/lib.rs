@@ -9,8 +9,10 @@
 //! - [`backbone`]: ResNet-18/34/50/101 up to `layer3` (C4), frozen BN, torchvision weights;
 //! - [`anchors`], [`box_coder`], [`matcher`], [`sampler`]: torchvision's detection utilities;
 //! - [`rpn`]: head, proposal selection, anchor targets;
-//! - [`conv`]: convolution as one matrix product over im2col columns (trainable layers);
-//! - [`ops`]: a convolution and a ReLU as Burn backend ops with leaner backward passes;
+//! - [`conv`]: which path each convolution takes — the flex ops, or one matrix product over
+//!   im2col columns (other backends, tracked 1x1 kernels), or Burn's `conv2d`;
+//! - [`ops`]: flex backend ops — shifted-tap convolutions with fused output passes, ReLU,
+//!   RoIAlign, max pool — with leaner backward passes;
 //! - [`roi_align`], [`roi_heads`]: multi-pooled triple-task head and its targets;
 //! - [`loss`]: loss functions and the named [`Losses`];
 //! - [`model`]: [`R2cnn`] with `forward_train` and `forward_infer`.

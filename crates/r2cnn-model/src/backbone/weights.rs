@@ -1,4 +1,4 @@
-//! Loading torchvision ImageNet checkpoints into [`ResNetC4`](super::ResNetC4).
+//! Loading torchvision ImageNet checkpoints into [`ResNetC4`].
 //!
 //! Accepts the `resnet50-0676ba61.pth` style files torchvision downloads (a pickled state
 //! dict, read by burn-store's PyTorch reader; no Python needed) and `.safetensors` files with

@@ -1,9 +1,11 @@
 //! Burn backend ops of this project (Burn's `#[backend_extension]`), with their own backward
 //! passes where they train:
 //!
-//! - [`gemm_conv2d`]: a convolution as one product over im2col columns written by a plain
-//!   loop, whose backward pass keeps only its input and weight and rebuilds the columns
-//!   image by image (`gemm_conv`);
+//! - [`gemm_conv2d`]: a convolution as shifted-tap matrix products over the input's stride
+//!   phase planes, one per kernel tap, accumulated in cache-sized tiles (`tap_conv`; no
+//!   im2col columns); its backward pass keeps only its input and weight and computes the
+//!   weight and input gradients as tap products too (`gemm_conv`); the products go through
+//!   the bounds-checked wrapper over the `gemm` crate (`gemm`, the crate's only unsafe code);
 //! - [`conv2d_scaled`]: the convolution with what follows it — a per-channel scale (a frozen
 //!   batch norm), the bias, a residual sum, a ReLU — in the convolution's own output pass
 //!   outside autodiff graphs (inference, frozen stages); tracked inputs take the scaled
