@@ -19,8 +19,8 @@
 //! convolutions and the RPN's), 130 MiB of peak RSS at batch 2. On flex, [`forward_with`]
 //! therefore sends every kernel larger than 1x1 to [`crate::ops::gemm_conv2d`] instead, an op
 //! with its own backward pass that keeps only the input and the weight and builds no columns
-//! (shifted-tap products, [`crate::ops`]); `conv2d_columns` stays the path of the other
-//! backends and of the tracked 1x1 convolutions.
+//! (shifted-tap products, [`crate::ops`]), 1x1 kernels included; `conv2d_columns` stays the
+//! path of the other backends.
 
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
@@ -61,11 +61,13 @@ pub fn forward_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 }
 
 /// The convolution `conv` describes (stride, padding, dilation, groups) with `weight` and
-/// `bias` in place of the layer's own (a frozen batch norm folded in, say): through
-/// [`conv2d_columns`] for 1x1 kernels; larger kernels through [`crate::ops::gemm_conv2d`] on
-/// flex and, on other backends, through `conv2d_columns` from [`COLUMNS_FROM_CHANNELS`]
-/// output channels; through Burn's `conv2d` otherwise and for what neither covers (groups,
-/// dilation, asymmetric padding).
+/// `bias` in place of the layer's own (a frozen batch norm folded in, say): on flex through
+/// [`crate::ops::gemm_conv2d`], every kernel size (for the tracked 1x1 convolutions of a
+/// ResNet-50 training step, the op's backward pass against the composed product's: batch 1
+/// 1.46 → 1.37 s, batch 2 2.46 → 2.32 s, peak RSS 936 → 916 MiB); on other backends through
+/// [`conv2d_columns`] for 1x1 kernels and from [`COLUMNS_FROM_CHANNELS`] output channels;
+/// through Burn's `conv2d` otherwise and for what neither covers (groups, dilation,
+/// asymmetric padding).
 pub fn forward_with(
     conv: &Conv2d,
     x: Tensor<4>,
@@ -76,9 +78,6 @@ pub fn forward_with(
     let [_, _, h, w] = x.dims();
     let ((top, bottom), (left, right)) = padding_pairs(conv, h, w);
     let plain = conv.groups == 1 && conv.dilation == [1, 1] && top == bottom && left == right;
-    if plain && (kh, kw) == (1, 1) {
-        return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
-    }
     let options = ConvOptions::new_with_padding(
         conv.stride,
         [(top, bottom), (left, right)],
@@ -88,6 +87,9 @@ pub fn forward_with(
     if plain && ops::supported(&x) {
         let bias = bias.unwrap_or_else(|| Tensor::zeros([cout], &weight.device()));
         return ops::gemm_conv2d(x, weight, bias, options);
+    }
+    if plain && (kh, kw) == (1, 1) {
+        return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
     }
     if plain && cout >= COLUMNS_FROM_CHANNELS {
         return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
@@ -333,6 +335,9 @@ mod tests {
         check(gemm_op, 1, 16, 4, 7, 15, 2, 3);
         check(gemm_op, 2, 24, 7, 1, 6, 1, 0);
         check(gemm_op, 1, 24, 7, 1, 7, 2, 0);
+        // 1x1 below 16 input channels (Burn's forward, the op's backward), stride 1 and 2.
+        check(gemm_op, 2, 5, 7, 1, 9, 1, 0);
+        check(gemm_op, 1, 6, 4, 1, 9, 2, 0);
         // Wide inputs take the col2im input gradient.
         check(gemm_op, 2, 512, 4, 3, 5, 1, 1);
         check(gemm_op, 2, 512, 8, 3, 6, 2, 1);
@@ -452,8 +457,8 @@ mod tests {
 
     #[test]
     fn layers_take_the_path_their_shape_calls_for_and_agree_with_burn() {
-        // Columns (1x1; >= COLUMNS_FROM_CHANNELS outputs) and conv2d (narrow 3x3, even
-        // kernels' asymmetric `Same` padding), under every padding config Burn has.
+        // On flex: the op (every symmetric padding, 1x1 included) and conv2d (even kernels'
+        // asymmetric `Same` padding), under every padding config Burn has.
         let device = Device::flex();
         let x = Tensor::<4>::random([1, 8, 10, 11], Distribution::Normal(0.0, 1.0), &device);
         for (k, cout, stride, padding) in [

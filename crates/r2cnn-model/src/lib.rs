@@ -10,7 +10,7 @@
 //! - [`anchors`], [`box_coder`], [`matcher`], [`sampler`]: torchvision's detection utilities;
 //! - [`rpn`]: head, proposal selection, anchor targets;
 //! - [`conv`]: which path each convolution takes — the flex ops, or one matrix product over
-//!   im2col columns (other backends, tracked 1x1 kernels), or Burn's `conv2d`;
+//!   im2col columns (other backends), or Burn's `conv2d`;
 //! - [`ops`]: flex backend ops — shifted-tap convolutions with fused output passes, ReLU,
 //!   RoIAlign, max pool — with leaner backward passes;
 //! - [`roi_align`], [`roi_heads`]: multi-pooled triple-task head and its targets;
