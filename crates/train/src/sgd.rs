@@ -7,17 +7,20 @@
 //! p ← p − lr·v
 //! ```
 //!
-//! Burn's `Sgd` computes the same update; this one orders the element-wise operations so that
-//! a parameter's gradient buffer is consumed before the one temporary is made (`v·μ + g` in
-//! the velocity's buffer, then `+ λ·p`), and skips the product by `1 − τ` when τ = 0. On flex,
-//! which writes into an operand it owns alone, a step then needs no memory beyond parameters,
-//! gradients and velocities, where Burn's needs one more parameter-sized buffer at a time
-//! (120 MB for the RoI head's `fc1`, the largest tensor of the network), and makes two
-//! parameter-sized allocations instead of three. The state is recorded under the names Burn's
+//! Burn's `Sgd` computes the same update as six tensor operations, one pass over memory each
+//! and one more parameter-sized buffer at a time (120 MB for the RoI head's `fc1`, the
+//! largest tensor of the network). This one makes two passes with
+//! [`r2cnn_model::ops::scale_add`]: the update `u = μ·v + (1 − τ)·g + λ(1 − τ)·p` into the
+//! velocity's buffer (the gradient's on the first step), then `p − lr·u` into the parameter's
+//! — in place on flex, so a step needs no memory beyond parameters, gradients and velocities
+//! and allocates nothing when it owns them; the elements are computed in the composed order,
+//! so the values are bit for bit the composed arithmetic's (ResNet-50 training step at batch
+//! 1: the optimiser 0.19–0.20 → 0.05 s). The state is recorded under the names Burn's
 //! `SgdState` uses (`momentum.velocity`), so checkpoints of either load into the other.
 
 use burn::optim::{LearningRate, ModuleOptimizer, Optimizer, RecordState, StateSink, StateSource};
 use burn::prelude::*;
+use r2cnn_model::ops::scale_add;
 
 /// Settings of [`Sgd`]; zero turns a term off.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,27 +87,23 @@ impl Optimizer for Sgd {
             dampening,
             weight_decay,
         } = self.settings;
-        let decay = |t: Tensor<D>, factor: f64| -> Tensor<D> {
-            if factor == 0.0 {
-                t
-            } else {
-                // The one temporary of the step, made after `grad`'s buffer is gone.
-                t + tensor.clone().mul_scalar(factor)
-            }
-        };
+        // Two passes (r2cnn_model::ops::scale_add: in place on flex, bit for bit the
+        // composed arithmetic): the update `u` into the velocity's buffer (the gradient's
+        // on the first step), then `p − lr·u` into the parameter's.
+        let decay = (weight_decay != 0.0).then_some(weight_decay);
         let previous = state.and_then(|s| s.velocity);
         let update = match previous {
             Some(v) if momentum != 0.0 => {
-                let g = if dampening == 0.0 {
-                    grad
-                } else {
-                    grad.mul_scalar(1.0 - dampening)
-                };
-                decay(v.mul_scalar(momentum) + g, weight_decay * (1.0 - dampening))
+                let kept = 1.0 - dampening;
+                let decayed = decay.map(|d| (tensor.clone(), d * kept));
+                scale_add(v, momentum, grad, kept, decayed)
             }
-            _ => decay(grad, weight_decay),
+            _ => match decay {
+                Some(d) => scale_add(grad, 1.0, tensor.clone(), d, None),
+                None => grad,
+            },
         };
-        let tensor = tensor - update.clone().mul_scalar(lr);
+        let tensor = scale_add(tensor, 1.0, update.clone(), -lr, None);
         let velocity = (momentum != 0.0).then_some(update);
         (tensor, Some(SgdState { velocity }))
     }

@@ -15,7 +15,9 @@
 //!   of a trainable layer was held twice until its gradient was computed; and the input,
 //!   no longer shared, can be rectified in place;
 //! - [`roi_align`]: RoIAlign as loops over each box's sparse sampling taps (`roi_align`);
-//! - [`max_pool2d`]: max pooling as loops, outside autodiff graphs (`max_pool`).
+//! - [`max_pool2d`]: max pooling as loops, outside autodiff graphs (`max_pool`);
+//! - [`scale_add`]: `a·y + b·x (+ c·z)` in one pass in `y`'s buffer, the element-wise steps
+//!   of train's SGD update (`sgd`).
 //!
 //! Only flex implements them (`Flex` and `Autodiff<Flex>`, f32); tensors of other backends
 //! go to Burn's own `relu` and `max_pool2d`, the composed [`crate::conv::conv2d_columns`]
@@ -25,6 +27,7 @@ mod gemm;
 mod gemm_conv;
 mod max_pool;
 mod roi_align;
+mod sgd;
 mod tap_conv;
 
 pub use roi_align::RoiTaps;
@@ -93,6 +96,19 @@ pub trait R2cnnOps: Backend {
     /// Max pooling `[N, C, H, W]` → `[N, C, H', W']` with `pool = [kernel, stride, padding]`
     /// (symmetric padding counting as −∞, dilation 1, floor mode).
     fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self>;
+
+    /// `a·y + b·x` in `y`'s buffer, outside autodiff graphs; same shapes, any shape.
+    fn scale_add(y: FloatTensor<Self>, a: f32, x: FloatTensor<Self>, b: f32) -> FloatTensor<Self>;
+
+    /// `a·y + b·x + c·z` in `y`'s buffer, outside autodiff graphs; same shapes, any shape.
+    fn scale_add3(
+        y: FloatTensor<Self>,
+        a: f32,
+        x: FloatTensor<Self>,
+        b: f32,
+        z: FloatTensor<Self>,
+        c: f32,
+    ) -> FloatTensor<Self>;
 }
 
 impl R2cnnOps for Flex {
@@ -143,6 +159,21 @@ impl R2cnnOps for Flex {
 
     fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self> {
         max_pool::forward(x, pool)
+    }
+
+    fn scale_add(y: FloatTensor<Self>, a: f32, x: FloatTensor<Self>, b: f32) -> FloatTensor<Self> {
+        sgd::scale_add(y, a, &x, b, None)
+    }
+
+    fn scale_add3(
+        y: FloatTensor<Self>,
+        a: f32,
+        x: FloatTensor<Self>,
+        b: f32,
+        z: FloatTensor<Self>,
+        c: f32,
+    ) -> FloatTensor<Self> {
+        sgd::scale_add(y, a, &x, b, Some((&z, c)))
     }
 }
 
@@ -222,6 +253,40 @@ pub fn max_pool2d(
         x.into_dispatch(),
         [kernel, stride, padding],
     ))
+}
+
+/// `a·y + b·x (+ c·z)`, the element-wise step of an SGD update (see `sgd`): on flex one pass
+/// in `y`'s buffer, computed in the order of the composed operations (bit for bit their
+/// result); Burn's arithmetic elsewhere and for tensors in an autodiff graph.
+pub fn scale_add<const D: usize>(
+    y: Tensor<D>,
+    a: f64,
+    x: Tensor<D>,
+    b: f64,
+    z: Option<(Tensor<D>, f64)>,
+) -> Tensor<D> {
+    let tracked =
+        y.is_tracked() || x.is_tracked() || z.as_ref().is_some_and(|(t, _)| t.is_tracked());
+    if !supported(&y) || tracked {
+        let scaled = |t: Tensor<D>, f: f64| if f == 1.0 { t } else { t.mul_scalar(f) };
+        let sum = scaled(y, a) + scaled(x, b);
+        return match z {
+            Some((z, c)) => sum + scaled(z, c),
+            None => sum,
+        };
+    }
+    let (a, b) = (a as f32, b as f32);
+    Tensor::from_dispatch(match z {
+        None => <Dispatch as R2cnnOps>::scale_add(y.into_dispatch(), a, x.into_dispatch(), b),
+        Some((z, c)) => <Dispatch as R2cnnOps>::scale_add3(
+            y.into_dispatch(),
+            a,
+            x.into_dispatch(),
+            b,
+            z.into_dispatch(),
+            c as f32,
+        ),
+    })
 }
 
 /// ReLU keeping its output for the backward pass (flex), Burn's `relu` elsewhere.
@@ -310,6 +375,21 @@ impl<C: CheckpointStrategy> R2cnnOps for Autodiff<Flex, C> {
     fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self> {
         max_pool::autodiff::<C>(x, pool)
     }
+
+    fn scale_add(y: FloatTensor<Self>, a: f32, x: FloatTensor<Self>, b: f32) -> FloatTensor<Self> {
+        sgd::autodiff::<C>(y, a, &x, b, None)
+    }
+
+    fn scale_add3(
+        y: FloatTensor<Self>,
+        a: f32,
+        x: FloatTensor<Self>,
+        b: f32,
+        z: FloatTensor<Self>,
+        c: f32,
+    ) -> FloatTensor<Self> {
+        sgd::autodiff::<C>(y, a, &x, b, Some((&z, c)))
+    }
 }
 
 fn dims4(t: &FloatTensor<Flex>) -> [usize; 4] {
@@ -377,6 +457,50 @@ mod tests {
             &TensorData::new(vec![0.0f32, 0.0, 2.5, 0.0], [1, 2, 2]),
             true,
         );
+    }
+
+    #[test]
+    fn scale_add_is_the_composed_arithmetic_bit_for_bit() {
+        // On flex, with and without autodiff (untracked tensors, as an optimiser's are): the
+        // composed `y·a + x·b + z·c` (the products by 1 skipped, as the SGD step does) to the
+        // bit, over more elements than one parallel chunk, with a transposed (non-contiguous)
+        // `x`, and a `y` whose buffer is shared, which must stay as it was.
+        for device in [Device::flex(), Device::flex().autodiff()] {
+            let n = 5 * ((1 << 16) + 3);
+            let t = |seed: u64| {
+                let v: Vec<f32> = (0..n)
+                    .map(|i| ((i as u64 * 2654435761 + seed) % 1000) as f32 / 37.0 - 13.0)
+                    .collect();
+                Tensor::<2>::from_data(TensorData::new(v, [n / 5, 5]), &device)
+            };
+            let (y, z) = (t(1), t(3));
+            let x = t(2).reshape([5, n / 5]).transpose();
+            let composed = |y: Tensor<2>, a: f64, x: Tensor<2>, b: f64, z: Option<f64>| {
+                let y = if a == 1.0 { y } else { y.mul_scalar(a) };
+                let x = if b == 1.0 { x } else { x.mul_scalar(b) };
+                match z {
+                    Some(c) => y + x + t(3).mul_scalar(c),
+                    None => y + x,
+                }
+            };
+            for (a, b, c) in [
+                (0.9, 1.0, Some(0.0005)),
+                (0.8, 0.7, Some(0.007)),
+                (1.0, 0.0005, None),
+                (1.0, -0.001, None),
+            ] {
+                let want = composed(y.clone(), a, x.clone(), b, c).into_data();
+                let kept = y.clone();
+                let got = scale_add(y.clone(), a, x.clone(), b, c.map(|c| (z.clone(), c)));
+                got.into_data().assert_eq(&want, true);
+                kept.into_data().assert_eq(&t(1).into_data(), true);
+            }
+            // In place when `y` owns its buffer: the result is correct all the same.
+            let want = composed(t(1), 0.5, t(2), 2.0, None).into_data();
+            scale_add(t(1), 0.5, t(2), 2.0, None)
+                .into_data()
+                .assert_eq(&want, true);
+        }
     }
 
     #[test]
