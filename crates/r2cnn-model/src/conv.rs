@@ -88,10 +88,7 @@ pub fn forward_with(
         let bias = bias.unwrap_or_else(|| Tensor::zeros([cout], &weight.device()));
         return ops::gemm_conv2d(x, weight, bias, options);
     }
-    if plain && (kh, kw) == (1, 1) {
-        return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
-    }
-    if plain && cout >= COLUMNS_FROM_CHANNELS {
+    if plain && ((kh, kw) == (1, 1) || cout >= COLUMNS_FROM_CHANNELS) {
         return conv2d_columns(x, weight, bias, conv.stride, [top, left]);
     }
     conv2d(x, weight, bias, options)

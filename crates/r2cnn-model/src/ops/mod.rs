@@ -21,7 +21,8 @@
 //!
 //! Only flex implements them (`Flex` and `Autodiff<Flex>`, f32); tensors of other backends
 //! go to Burn's own `relu` and `max_pool2d`, the composed [`crate::conv::conv2d_columns`]
-//! (see [`crate::conv::forward_with`]) and [`crate::roi_align::RoiAlign::forward_products`].
+//! (see [`crate::conv::forward_with`]), [`crate::roi_align::RoiAlign::forward_products`] and
+//! Burn's tensor arithmetic (for [`scale_add`]).
 
 mod gemm;
 mod gemm_conv;
