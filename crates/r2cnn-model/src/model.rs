@@ -100,15 +100,8 @@ impl R2cnnConfig {
     }
 }
 
-fn host(t: Tensor<2>) -> Vec<f32> {
-    t.detach()
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec()
-        .expect("float data")
-}
-
-fn host3(t: Tensor<3>) -> Vec<f32> {
+/// A float tensor's values on the host, row-major.
+fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.detach()
         .into_data()
         .convert::<f32>()
@@ -165,7 +158,7 @@ impl R2cnn {
         let anchors = cfg.anchors.grid(rpn.height, rpn.width);
         let k = anchors.len();
         let obj = host(rpn.objectness.clone());
-        let del = host3(rpn.deltas.clone());
+        let del = host(rpn.deltas.clone());
         let rotated = RotatedBoxCoder::default();
 
         let (mut rpn_idx, mut rpn_lab, mut rpn_pos, mut rpn_tgt) =
@@ -293,7 +286,7 @@ impl R2cnn {
         lap(&mut times.backbone);
         let rpn = self.rpn_head.forward(features.clone());
         let objectness = host(rpn.objectness);
-        let deltas = host3(rpn.deltas);
+        let deltas = host(rpn.deltas);
         lap(&mut times.rpn_head);
         let anchors = cfg.anchors.grid(rpn.height, rpn.width);
         let proposals: Vec<AxisBox> = select_proposals(

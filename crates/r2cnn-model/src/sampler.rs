@@ -1,9 +1,10 @@
 //! torchvision's `BalancedPositiveNegativeSampler`: a fixed number of boxes per image with at
 //! most a given fraction of positives, chosen at random (seeded).
 
+use grasp_geom::AxisBox;
 use grasp_geom::rng::SplitMix64;
 
-use crate::matcher::Match;
+use crate::matcher::{Match, Matcher};
 
 /// Balanced sampler settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,6 +58,23 @@ impl BalancedSampler {
             negatives: neg,
         }
     }
+}
+
+/// The pipeline both stages' training targets share (torchvision's RPN and RoI heads alike):
+/// the IoU matrix of `gt_boxes` × `boxes`, each box matched by `matcher`, then a balanced
+/// sample of the matched boxes drawn from `rng`.
+pub fn match_and_sample(
+    boxes: &[AxisBox],
+    gt_boxes: &[AxisBox],
+    matcher: &Matcher,
+    sampler: &BalancedSampler,
+    rng: &mut SplitMix64,
+) -> Sampled {
+    let iou: Vec<Vec<f64>> = gt_boxes
+        .iter()
+        .map(|g| boxes.iter().map(|b| b.iou(g)).collect())
+        .collect();
+    sampler.sample(&matcher.assign(&iou, boxes.len()), rng)
 }
 
 #[cfg(test)]

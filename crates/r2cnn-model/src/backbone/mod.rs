@@ -48,6 +48,20 @@ impl ResNetDepth {
         if self.bottleneck() { 1024 } else { 256 }
     }
 
+    /// Every variant, in order of depth.
+    pub const ALL: [ResNetDepth; 4] = [
+        ResNetDepth::R18,
+        ResNetDepth::R34,
+        ResNetDepth::R50,
+        ResNetDepth::R101,
+    ];
+
+    /// The variant of a torchvision name (`resnet18`, `resnet34`, `resnet50`, `resnet101`):
+    /// the names a config accepts.
+    pub fn from_torchvision_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|d| d.torchvision_name() == name)
+    }
+
     /// torchvision's name, e.g. `resnet50`.
     pub fn torchvision_name(self) -> &'static str {
         match self {

@@ -8,7 +8,7 @@ use grasp_geom::{AxisBox, GraspRect};
 use super::RoiHeadsConfig;
 use crate::box_coder::{AxisBoxCoder, RotatedBoxCoder};
 use crate::matcher::Matcher;
-use crate::sampler::BalancedSampler;
+use crate::sampler::{BalancedSampler, match_and_sample};
 
 /// The sampled proposals of one image and their targets.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,21 +34,16 @@ pub fn roi_targets(
     let gt_boxes: Vec<AxisBox> = ground_truth.iter().map(GraspRect::bounding_box).collect();
     let mut candidates = proposals.to_vec();
     candidates.extend_from_slice(&gt_boxes);
-    let iou: Vec<Vec<f64>> = gt_boxes
-        .iter()
-        .map(|g| candidates.iter().map(|c| c.iou(g)).collect())
-        .collect();
     let matcher = Matcher {
         fg_iou_thresh: config.fg_iou_thresh,
         bg_iou_thresh: config.bg_iou_thresh,
         allow_low_quality_matches: false,
     };
-    let matches = matcher.assign(&iou, candidates.len());
     let sampler = BalancedSampler {
         batch_size_per_image: config.batch_size_per_image,
         positive_fraction: config.positive_fraction,
     };
-    let sampled = sampler.sample(&matches, rng);
+    let sampled = match_and_sample(&candidates, &gt_boxes, &matcher, &sampler, rng);
     let mut t = RoiTargets {
         boxes: Vec::new(),
         labels: Vec::new(),

@@ -7,7 +7,7 @@ use grasp_geom::rng::SplitMix64;
 use super::RpnConfig;
 use crate::box_coder::AxisBoxCoder;
 use crate::matcher::Matcher;
-use crate::sampler::{BalancedSampler, Sampled};
+use crate::sampler::{BalancedSampler, Sampled, match_and_sample};
 
 /// The sampled anchors of one image and their targets.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,16 +28,11 @@ pub fn rpn_targets(
     config: &RpnConfig,
     rng: &mut SplitMix64,
 ) -> RpnTargets {
-    let iou: Vec<Vec<f64>> = gt_boxes
-        .iter()
-        .map(|g| anchors.iter().map(|a| a.iou(g)).collect())
-        .collect();
     let matcher = Matcher {
         fg_iou_thresh: config.fg_iou_thresh,
         bg_iou_thresh: config.bg_iou_thresh,
         allow_low_quality_matches: true,
     };
-    let matches = matcher.assign(&iou, anchors.len());
     let sampler = BalancedSampler {
         batch_size_per_image: config.batch_size_per_image,
         positive_fraction: config.positive_fraction,
@@ -45,7 +40,7 @@ pub fn rpn_targets(
     let Sampled {
         positives,
         negatives,
-    } = sampler.sample(&matches, rng);
+    } = match_and_sample(anchors, gt_boxes, &matcher, &sampler, rng);
     let mut t = RpnTargets {
         indices: Vec::new(),
         labels: Vec::new(),
