@@ -5,11 +5,11 @@
 //! there is one) and that the call returns an error instead of panicking.
 
 use cornell_data::{CornellDataset, OpenOptions};
+use detector::checkpoint::Checkpoint;
+use detector::config::TrainConfig;
 use eval::predictions::Predictions;
 use eval::score::{Protocol, Scope, score};
 use r2grasp_tests::{object_folds, open_embedded};
-use train::checkpoint::Checkpoint;
-use train::config::TrainConfig;
 use train::run::{RunOptions, run};
 
 fn smoke() -> TrainConfig {
@@ -160,10 +160,10 @@ fn checkpoint_from_a_different_architecture() {
         .set("model.hidden=64")
         .unwrap();
     let device = burn::prelude::Device::flex();
-    let fresh = train::run::init_model(&other, &device, &device, None);
+    let fresh = detector::network::init_model(&other, &device, &device, None);
     let e = format!(
         "{:#}",
-        train::run::load_model_bytes(fresh, &ck.model, &p).unwrap_err()
+        detector::network::load_model_bytes(fresh, &ck.model, &p).unwrap_err()
     );
     assert!(e.starts_with(&format!("{}: ", p.display())), "{e}");
     assert!(

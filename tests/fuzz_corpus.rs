@@ -47,7 +47,7 @@ fn z_file_corpus() {
 fn config_overlay_corpus() {
     for (name, bytes) in corpus("config_overlay") {
         if let Some(t) = text(&bytes)
-            && let Ok(cfg) = train::config::TrainConfig::default().overlay_toml(t, &name)
+            && let Ok(cfg) = detector::config::TrainConfig::default().overlay_toml(t, &name)
         {
             let _ = cfg.validate();
             let _ = cfg.to_toml();
@@ -75,7 +75,7 @@ fn checkpoint_corpus() {
     let mut valid = 0;
     for (name, bytes) in corpus("checkpoint") {
         valid += usize::from(
-            train::checkpoint::Checkpoint::from_bytes(&bytes, Path::new(&name)).is_ok(),
+            detector::checkpoint::Checkpoint::from_bytes(&bytes, Path::new(&name)).is_ok(),
         );
     }
     // The hand-made seed `small-valid` is a well-formed checkpoint.

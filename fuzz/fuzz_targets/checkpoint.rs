@@ -3,5 +3,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = train::checkpoint::Checkpoint::from_bytes(data, std::path::Path::new("fuzz"));
+    let _ = detector::checkpoint::Checkpoint::from_bytes(data, std::path::Path::new("fuzz"));
 });

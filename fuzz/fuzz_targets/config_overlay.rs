@@ -4,7 +4,7 @@ use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     if let Ok(text) = std::str::from_utf8(data)
-        && let Ok(cfg) = train::config::TrainConfig::default().overlay_toml(text, "fuzz")
+        && let Ok(cfg) = detector::config::TrainConfig::default().overlay_toml(text, "fuzz")
     {
         let _ = cfg.validate();
         let _ = cfg.to_toml();

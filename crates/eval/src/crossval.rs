@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use detector::config::TrainConfig;
+use detector::{Detector, Which};
 use serde::Serialize;
 use serde_json::json;
-use train::config::TrainConfig;
-use train::predict::{Predictor, Which};
 use train::run::{RunOptions, run};
 
 use crate::runner::evaluate;
@@ -102,11 +102,11 @@ pub fn evaluate_fold(
     nms: Option<bool>,
     protocol: &Protocol,
 ) -> Result<FoldResult> {
-    let mut predictor = Predictor::load(dir, Which::BestOrLast, None)?;
+    let mut detector = Detector::load(dir, Which::BestOrLast, None)?;
     if let Some(on) = nms {
-        predictor.model.config.inclined_nms = on;
+        detector.set_inclined_nms(on);
     }
-    let e = evaluate(&predictor, cfg, protocol, 1)?;
+    let e = evaluate(&detector, cfg, protocol, 1)?;
     let suffix = match nms {
         None => String::new(),
         Some(true) => "-nms-on".into(),
@@ -275,6 +275,7 @@ backbone = "resnet18"
 reduce_channels = 16
 hidden = 32
 rpn_post_nms_top_n_train = 200
+rpn_pre_nms_top_n_train = 200
 rpn_post_nms_top_n_test = 50
 roi_batch_size_per_image = 64
 

@@ -7,6 +7,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use cornell_data::split::{Folds, SplitConfig};
 use cornell_data::{CornellDataset, OpenOptions, embedded_dataset_dir};
+use detector::fold::{Fold, dataset_dir};
+use detector::{Detector, Which};
 use eval::crossval::{Table1Options, cross_validate, reproduce_table1};
 use eval::predictions::{PredictedGrasp, Predictions};
 use eval::render::{GalleryOptions, gallery, overlay};
@@ -14,8 +16,7 @@ use eval::runner::evaluate;
 use eval::score::{Protocol, Scope, ScoreReport, protocols_table, score};
 use eval::{plot, write_atomic};
 use serde_json::json;
-use train::config::ConfigArgs;
-use train::predict::{Predictor, Which};
+use train::config_args::ConfigArgs;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -306,8 +307,8 @@ fn dispatch(cmd: Command) -> Result<()> {
             gallery: want_gallery,
         } => {
             let which = if last { Which::Last } else { Which::BestOrLast };
-            let predictor = Predictor::load(&checkpoint, which, device.as_deref())?;
-            let mut cfg = predictor.config.clone();
+            let detector = Detector::load(&checkpoint, which, device.as_deref())?;
+            let mut cfg = detector.config().clone();
             if let Some(f) = fold {
                 cfg.data.fold = f;
             }
@@ -315,7 +316,7 @@ fn dispatch(cmd: Command) -> Result<()> {
                 cfg.data.split = s;
             }
             cfg.validate()?;
-            let e = evaluate(&predictor, &cfg, &protocol.protocol(), warmup)?;
+            let e = evaluate(&detector, &cfg, &protocol.protocol(), warmup)?;
             let dir = out.unwrap_or_else(|| {
                 if checkpoint.is_dir() {
                     checkpoint.clone()
@@ -327,9 +328,9 @@ fn dispatch(cmd: Command) -> Result<()> {
             });
             println!(
                 "{}: {} on {}",
-                predictor.source.display(),
+                detector.source().unwrap_or(&checkpoint).display(),
                 e.scope,
-                train::data::dataset_dir(&cfg.data.dataset).display()
+                dataset_dir(&cfg.data.dataset).display()
             );
             print_report(&e.report);
             println!("{}", e.timing.summary_line());
@@ -345,7 +346,7 @@ fn dispatch(cmd: Command) -> Result<()> {
                 rp.display()
             );
             if want_gallery {
-                let ds = train::data::FoldData::new(&cfg)?.dataset;
+                let ds = Fold::open(&cfg)?.dataset;
                 let g = dir.join("gallery.png");
                 let opts = GalleryOptions {
                     crop: cfg.data.crop,
@@ -362,9 +363,9 @@ fn dispatch(cmd: Command) -> Result<()> {
             top,
             device,
         } => {
-            let predictor = Predictor::load(&checkpoint, Which::BestOrLast, device.as_deref())?;
+            let detector = Detector::load(&checkpoint, Which::BestOrLast, device.as_deref())?;
             let img = cornell_data::load_rgb(&image)?;
-            let grasps = predictor.predict(&img)?;
+            let grasps = detector.detect(&img)?;
             let shown: Vec<PredictedGrasp> = grasps
                 .iter()
                 .take(top)
@@ -374,8 +375,8 @@ fn dispatch(cmd: Command) -> Result<()> {
                 "{}",
                 serde_json::to_string_pretty(&json!({
                     "image": image.display().to_string(),
-                    "checkpoint": predictor.source.display().to_string(),
-                    "inclined_nms": predictor.model.config.inclined_nms,
+                    "checkpoint": detector.source().map(|p| p.display().to_string()),
+                    "inclined_nms": detector.inclined_nms(),
                     "detections": grasps.len(),
                     "grasps": shown,
                 }))?

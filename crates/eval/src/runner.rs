@@ -3,13 +3,14 @@
 
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
+use cornell_data::ImageId;
+use detector::Detector;
+use detector::config::TrainConfig;
+use detector::fold::Fold;
 use r2cnn_model::backend::threads;
 use serde::Serialize;
 use serde_json::json;
-use train::config::TrainConfig;
-use train::data::FoldData;
-use train::predict::Predictor;
 
 use crate::predictions::{ImagePredictions, PredictedGrasp, Predictions};
 use crate::score::{Protocol, Scope, ScoreReport, score};
@@ -77,32 +78,35 @@ pub struct Evaluation {
     pub scope: String,
 }
 
-/// Evaluates `predictor` on the test images of the fold `config` describes (its split, fold,
-/// seed and dataset; `config` is usually the predictor's own with `--fold/--split`
+/// Evaluates `detector` on the test images of the fold `config` describes (its split, fold,
+/// seed and dataset; `config` is usually the detector's own with `--fold/--split`
 /// overrides). `warmup` untimed passes run on the first image.
 pub fn evaluate(
-    predictor: &Predictor,
+    detector: &Detector,
     config: &TrainConfig,
     protocol: &Protocol,
     warmup: usize,
 ) -> Result<Evaluation> {
-    let mut data = FoldData::new(config)?;
+    let fold = Fold::open(config)?;
     let scope = format!(
         "fold {} ({}-wise) test",
         config.data.fold, config.data.split
     );
-    let ids = data.test.clone();
+    let ids: Vec<ImageId> = fold.test.clone();
     let mut images = Vec::with_capacity(ids.len());
     let mut times = Vec::with_capacity(ids.len());
     for (k, id) in ids.iter().enumerate() {
-        let (image, _) = data.test_image(*id)?;
+        let sample = fold.dataset.get(*id)?;
+        let image = sample
+            .load_image()
+            .with_context(|| format!("loading {id}"))?;
         if k == 0 {
             for _ in 0..warmup {
-                predictor.predict(image)?;
+                detector.detect(&image)?;
             }
         }
         let t = Instant::now();
-        let grasps = predictor.predict(image)?;
+        let grasps = detector.detect(&image)?;
         times.push(t.elapsed().as_secs_f64());
         images.push(ImagePredictions {
             id: id.to_string(),
@@ -132,24 +136,24 @@ pub fn evaluate(
             fps: 1.0 / m,
             images: times.len(),
             warmup,
-            backend: predictor.config.run.device.clone(),
+            backend: detector.config().run.device.clone(),
             threads: threads(),
         }
     };
     let predictions = Predictions {
         meta: Some(json!({
-            "checkpoint": predictor.source.display().to_string(),
-            "epoch": predictor.progress.as_ref().map(|p| p.epoch),
-            "global_step": predictor.progress.as_ref().map(|p| p.global_step),
+            "checkpoint": detector.source().map(|p| p.display().to_string()),
+            "epoch": detector.progress().map(|p| p.epoch),
+            "global_step": detector.progress().map(|p| p.global_step),
             "scope": scope,
-            "inclined_nms": predictor.model.config.inclined_nms,
+            "inclined_nms": detector.inclined_nms(),
             "test_transform": {"crop": config.data.crop, "pad": config.data.test_pad, "out_size": config.data.out_size},
             "timing": timing,
         })),
         images,
     };
     let report = score(
-        &data.dataset,
+        &fold.dataset,
         &Scope::Images(scope.clone(), ids),
         &predictions,
         "(the run's predictions)",

@@ -1,27 +1,17 @@
-//! The fold's data: training images with the paper's augmentation, test images with the
-//! centre crop. Decoded images are cached in memory (Cornell is 885 images of 0.9 MB).
+//! The fold's data: training images with the paper's augmentation, test images as they are on
+//! disk (the [`detector::Detector`] applies the test transform). Decoded images are cached in
+//! memory (Cornell is 885 images of 0.9 MB).
 
 use std::collections::HashMap;
-use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use cornell_data::augment::{AugmentKey, Augmented, TestTransform, TrainAugment};
-use cornell_data::split::{Folds, SplitConfig};
-use cornell_data::{CornellDataset, GraspSample, ImageId, OpenOptions, embedded_dataset_dir};
+use cornell_data::augment::{AugmentKey, Augmented, TrainAugment};
+use cornell_data::{CornellDataset, GraspSample, ImageId};
+use detector::config::TrainConfig;
+use detector::fold::Fold;
 use image::RgbImage;
 
-use crate::config::TrainConfig;
-
-/// Resolves `data.dataset` ("" = the embedded `data/cornell-synth`).
-pub fn dataset_dir(configured: &str) -> PathBuf {
-    if configured.is_empty() {
-        embedded_dataset_dir()
-    } else {
-        PathBuf::from(configured)
-    }
-}
-
-/// One fold: which images train and test, and how they are transformed.
+/// One fold: which images train and test, and how training images are augmented.
 pub struct FoldData {
     /// The opened dataset.
     pub dataset: CornellDataset,
@@ -31,8 +21,6 @@ pub struct FoldData {
     pub test: Vec<ImageId>,
     /// Training augmentation.
     pub augment: TrainAugment,
-    /// Test transform.
-    pub test_transform: TestTransform,
     /// Split warnings to show the user.
     pub warnings: Vec<String>,
     cache: HashMap<ImageId, RgbImage>,
@@ -41,28 +29,12 @@ pub struct FoldData {
 impl FoldData {
     /// Opens the dataset and builds the configured fold.
     pub fn new(cfg: &TrainConfig) -> Result<Self> {
-        let dir = dataset_dir(&cfg.data.dataset);
-        let dataset = CornellDataset::open(
-            &dir,
-            &OpenOptions {
-                min_image_size: cfg.data.crop,
-                z_file: None,
-            },
-        )?;
-        let split = SplitConfig {
-            kind: cfg.data.split.parse()?,
-            num_folds: cfg.data.num_folds,
-            seed: cfg.run.seed,
-        };
-        let folds = Folds::new(&dataset.ids(), dataset.objects(), split)?;
-        let mut train = folds.train_ids(cfg.data.fold)?;
-        let mut test = folds.test_ids(cfg.data.fold)?;
-        if cfg.data.max_train_images > 0 {
-            train.truncate(cfg.data.max_train_images);
-        }
-        if cfg.data.max_test_images > 0 {
-            test.truncate(cfg.data.max_test_images);
-        }
+        let Fold {
+            dataset,
+            train,
+            test,
+            warnings,
+        } = Fold::open(cfg)?;
         let augment = TrainAugment {
             crop: cfg.data.crop,
             pad: cfg.data.pad,
@@ -73,19 +45,12 @@ impl FoldData {
             fill: [0, 0, 0],
             resample_each_epoch: cfg.data.resample_each_epoch,
         };
-        let test_transform = TestTransform {
-            crop: cfg.data.crop,
-            pad: cfg.data.test_pad,
-            out_size: cfg.data.out_size,
-            fill: [0, 0, 0],
-        };
         Ok(FoldData {
             dataset,
             train,
             test,
             augment,
-            test_transform,
-            warnings: folds.warnings().to_vec(),
+            warnings,
             cache: HashMap::new(),
         })
     }

@@ -1,17 +1,17 @@
 //! Training R2CNN on Cornell: `cargo run --release -p train -- --fold 3 --split object`.
 //!
-//! - [`config`]: defaults in code (the paper's), strict TOML / `--set` overlays;
-//! - [`data`]: the fold's augmented training images and centre-cropped test images;
+//! The trained network, its config and checkpoints belong to the inference library
+//! ([`detector`]); this crate is the training loop around it:
+//!
+//! - [`config_args`]: `--config` / `--set` / `--dataset` over the defaults, and the compiled-in
+//!   CPU setting;
+//! - [`data`]: the fold's augmented training images and the test images;
 //! - [`run`]: the loop (SGD, logging to `metrics.jsonl`, validation, checkpoints, resume);
 //! - [`parallel`]: data-parallel steps over several devices (`--devices 0,1`);
-//! - [`predict`]: inference on original images (test transform there and back);
-//! - [`sgd`]: PyTorch's SGD update (momentum, dampening, weight decay), lean on memory;
-//! - [`checkpoint`]: the checkpoint file (atomic, checksummed).
+//! - [`sgd`]: PyTorch's SGD update (momentum, dampening, weight decay), lean on memory.
 
-pub mod checkpoint;
-pub mod config;
+pub mod config_args;
 pub mod data;
 pub mod parallel;
-pub mod predict;
 pub mod run;
 pub mod sgd;

@@ -5,7 +5,8 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use train::config::{ConfigArgs, TrainConfig};
+use detector::config::TrainConfig;
+use train::config_args::ConfigArgs;
 use train::run::{RunOptions, run};
 
 #[derive(Parser, Debug)]

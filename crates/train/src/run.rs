@@ -14,25 +14,22 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::Bytes;
 use cornell_data::augment::AugmentKey;
+use detector::Detector;
+use detector::checkpoint::{Checkpoint, Progress};
+use detector::config::TrainConfig;
+use detector::network::{init_model, load_model_bytes, model_bytes};
 use grasp_geom::RectangleMetric;
 use grasp_geom::rng::SplitMix64;
 use indicatif::{ProgressBar, ProgressStyle};
-use r2cnn_model::anchors::AnchorConfig;
 use r2cnn_model::backbone::weights::load_torchvision;
 use r2cnn_model::input::images_to_tensor;
-use r2cnn_model::roi_heads::RoiHeadsConfig;
-use r2cnn_model::rpn::RpnConfig;
-use r2cnn_model::{R2cnn, R2cnnConfig, ResNetC4Config, ResNetDepth, backend};
+use r2cnn_model::{R2cnn, backend};
 use serde_json::json;
 
-use crate::checkpoint::{Checkpoint, Progress};
-use crate::config::TrainConfig;
 use crate::data::FoldData;
 use crate::parallel::{shard_ranges, sharded_gradients};
-use crate::predict::predict_image;
 use crate::sgd::SgdSettings;
 
 /// How to run.
@@ -61,120 +58,10 @@ pub struct RunSummary {
     pub best_accuracy: Option<f64>,
 }
 
-/// The network a config describes.
-pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
-    let m = &cfg.model;
-    let depth = match m.backbone.as_str() {
-        "resnet18" => ResNetDepth::R18,
-        "resnet34" => ResNetDepth::R34,
-        "resnet101" => ResNetDepth::R101,
-        _ => ResNetDepth::R50,
-    };
-    R2cnnConfig::new()
-        .with_backbone(
-            ResNetC4Config::new()
-                .with_depth(depth)
-                .with_trainable_layers(m.trainable_layers)
-                .with_norm_groups(m.norm_groups),
-        )
-        .with_anchors(
-            AnchorConfig::new()
-                .with_scales(m.anchor_scales.clone())
-                .with_ratios(m.anchor_ratios.clone()),
-        )
-        .with_rpn(
-            RpnConfig::new()
-                .with_post_nms_top_n_train(m.rpn_post_nms_top_n_train)
-                .with_pre_nms_top_n_train(m.rpn_post_nms_top_n_train.max(1))
-                .with_post_nms_top_n_test(m.rpn_post_nms_top_n_test)
-                .with_batch_size_per_image(m.rpn_batch_size_per_image),
-        )
-        .with_roi_heads(
-            RoiHeadsConfig::new()
-                .with_reduce_channels(m.reduce_channels)
-                .with_hidden(m.hidden)
-                .with_batch_size_per_image(m.roi_batch_size_per_image)
-                .with_positive_fraction(m.roi_positive_fraction),
-        )
-        .with_inclined_nms(m.inclined_nms)
-}
-
-/// Serialises seeding and initialisation: Burn's device RNG is one stream per process, so two
-/// runs initialising at once (tests, a notebook) would draw each other's numbers.
-static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// A freshly initialised network of `cfg` on `device` (`plain` is its non-autodiff twin,
-/// which holds the RNG). With `seed`, the same seed gives the same weights, whatever other
-/// threads do. Every parameter is drawn here, under the lock: Burn initialises parameters
-/// lazily, and a draw at first use (or while loading a checkpoint over them) would interleave
-/// with another thread's seeded initialisation.
-pub fn init_model(cfg: &TrainConfig, plain: &Device, device: &Device, seed: Option<u64>) -> R2cnn {
-    let _guard = INIT
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
-    if let Some(s) = seed {
-        plain.seed(s);
-    }
-    let model = model_config(cfg).init(device);
-    model.materialise();
-    model
-}
-
 /// Learning rate at an epoch: `lr · γ^(number of lr_steps ≤ epoch)`.
 pub fn learning_rate(cfg: &TrainConfig, epoch: usize) -> f64 {
     let k = cfg.optim.lr_steps.iter().filter(|&&s| s <= epoch).count();
     cfg.optim.lr * cfg.optim.lr_gamma.powi(k as i32)
-}
-
-fn model_bytes(model: &R2cnn) -> Result<Vec<u8>> {
-    let mut store = BurnpackStore::from_bytes(None);
-    model
-        .save_into(&mut store)
-        .map_err(|e| anyhow::anyhow!("saving the model: {e}"))?;
-    Ok(store
-        .get_bytes()
-        .map_err(|e| anyhow::anyhow!("saving the model: {e}"))?
-        .to_vec())
-}
-
-/// Loads weights saved by a run into a model built from the same config.
-pub fn load_model_bytes(mut model: R2cnn, bytes: &[u8], what: &Path) -> Result<R2cnn> {
-    let mut store = BurnpackStore::from_bytes(Some(Bytes::from_bytes_vec(bytes.to_vec())));
-    let result = model
-        .load_from(&mut store)
-        .map_err(|e| anyhow::anyhow!("{}: loading weights: {e}", what.display()))?;
-    if !result.missing.is_empty() || !result.errors.is_empty() {
-        bail!(
-            "{}: the weights do not fit this model: {result}",
-            what.display()
-        );
-    }
-    model.backbone = model.backbone.apply_freezing();
-    Ok(model)
-}
-
-/// Every float parameter of a checkpoint's network, flattened in module order, with the
-/// config it was made with (for comparing runs: resume checks, `ckpt-diff`).
-pub fn checkpoint_weights(path: &Path) -> Result<(Vec<f32>, TrainConfig)> {
-    struct Values(Vec<f32>, Option<String>);
-    impl burn::module::ModuleVisitor for Values {
-        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
-            match param.val().into_data().convert::<f32>().try_to_vec::<f32>() {
-                Ok(v) => self.0.extend(v),
-                Err(e) => self.1 = Some(format!("{e:?}")),
-            }
-        }
-    }
-    let ck = Checkpoint::read(path)?;
-    let cfg = TrainConfig::default().overlay_toml(&ck.config_toml, &path.display().to_string())?;
-    let device = Device::flex();
-    let model = load_model_bytes(init_model(&cfg, &device, &device, None), &ck.model, path)?;
-    let mut v = Values(Vec::new(), None);
-    model.visit(&mut v);
-    if let Some(e) = v.1 {
-        bail!("{}: reading the weights back: {e}", path.display());
-    }
-    Ok((v.0, cfg))
 }
 
 struct Metrics(std::fs::File);
@@ -306,16 +193,15 @@ fn data_parallel_losses(
 
 /// Rectangle-metric accuracy of the top-1 grasp over the fold's test images, scored in
 /// original image pixels (the paper's protocol: exact polygons, < 30°, Jaccard > 0.25) with
-/// [`grasp_geom::RectangleMetric`], the scorer the eval crate uses.
-pub fn validate(model: &R2cnn, data: &mut FoldData, device: &Device) -> Result<(usize, usize)> {
-    let eval = model.valid();
+/// [`grasp_geom::RectangleMetric`], the scorer the eval crate uses. `detector` wraps the
+/// network being trained (see [`Detector::new`]).
+pub fn validate(detector: &Detector, data: &mut FoldData) -> Result<(usize, usize)> {
     let metric = RectangleMetric::default();
     let mut correct = 0;
     let ids = data.test.clone();
-    let transform = data.test_transform;
     for id in &ids {
         let (image, positives) = data.test_image(*id)?;
-        let dets = predict_image(&eval, &transform, image, device)?;
+        let dets = detector.detect(image)?;
         if let Some(top) = dets.first() {
             correct += usize::from(metric.is_correct(&top.rect, positives));
         }
@@ -557,7 +443,8 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
             && (epoch + 1) % cfg.run.validate_every == 0
             && !data.test.is_empty()
         {
-            let (correct, total) = validate(&model, &mut data, &plain)?;
+            let detector = Detector::new(model.valid(), cfg.clone(), plain.clone());
+            let (correct, total) = validate(&detector, &mut data)?;
             let acc = correct as f64 / total as f64;
             summary.validations.push((epoch + 1, acc));
             metrics.log(json!({"kind": "val", "epoch": epoch + 1, "global_step": progress.global_step, "accuracy": acc, "correct": correct, "total": total}))?;

@@ -45,7 +45,7 @@ fn smoke_run_from_the_command_line() {
         stdout.contains("resuming") && !stdout.contains("step 3/4"),
         "{stdout}"
     );
-    let c = train::checkpoint::Checkpoint::read(&out.join("last.ckpt")).unwrap();
+    let c = detector::checkpoint::Checkpoint::read(&out.join("last.ckpt")).unwrap();
     assert_eq!(c.progress.global_step, 2);
     // A resumed run keeps its own config: each config option is refused, not silently dropped.
     for extra in [

@@ -5,9 +5,10 @@
 use std::path::Path;
 
 use burn::prelude::*;
-use train::checkpoint::Checkpoint;
-use train::config::TrainConfig;
-use train::run::{RunOptions, checkpoint_weights, init_model, load_model_bytes, run};
+use detector::checkpoint::Checkpoint;
+use detector::config::TrainConfig;
+use detector::network::{checkpoint_weights, init_model, load_model_bytes};
+use train::run::{RunOptions, run};
 
 fn smoke() -> TrainConfig {
     let text = std::fs::read_to_string(

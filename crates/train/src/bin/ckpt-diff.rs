@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::{Result, bail};
-use train::run::checkpoint_weights;
+use detector::network::checkpoint_weights;
 
 fn run(a: &Path, b: &Path) -> Result<()> {
     let ((wa, ca), (wb, cb)) = (checkpoint_weights(a)?, checkpoint_weights(b)?);

@@ -6,6 +6,7 @@
 //! accepted where a float is expected), then the merged tree is deserialised. `--set
 //! a.b=VALUE` goes through the same merge, `VALUE` parsed as TOML (bare words as strings).
 
+use r2cnn_model::{R2cnnConfig, ResNetDepth};
 use serde::{Deserialize, Serialize};
 use toml::Value;
 
@@ -43,7 +44,8 @@ pub struct DataConfig {
     pub max_test_images: usize,
 }
 
-/// Network settings (a curated part of `R2cnnConfig`).
+/// Network settings: the part of `R2cnnConfig` a user tunes, flat. Their defaults are
+/// `R2cnnConfig`'s own (see [`ModelConfig::default`]), written once, in the model crate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
@@ -76,6 +78,72 @@ pub struct ModelConfig {
     pub roi_batch_size_per_image: usize,
     /// Largest share of grasp (positive) proposals among the sampled ones.
     pub roi_positive_fraction: f64,
+    /// RPN proposals kept before NMS in training (by objectness).
+    pub rpn_pre_nms_top_n_train: usize,
+    /// RPN proposals kept before NMS at inference.
+    pub rpn_pre_nms_top_n_test: usize,
+    /// IoU above which the RPN's NMS suppresses a proposal.
+    pub rpn_nms_thresh: f64,
+    /// Anchors at or above this IoU with a ground-truth box are positive.
+    pub rpn_fg_iou_thresh: f64,
+    /// Anchors below this IoU with every ground-truth box are negative.
+    pub rpn_bg_iou_thresh: f64,
+    /// Largest share of positive anchors among the sampled ones.
+    pub rpn_positive_fraction: f64,
+    /// Proposals at or above this IoU with a ground-truth box are grasps.
+    pub roi_fg_iou_thresh: f64,
+    /// Proposals below this IoU with every ground-truth box are background.
+    pub roi_bg_iou_thresh: f64,
+    /// Detections below this grasp probability are dropped at inference.
+    pub score_thresh: f64,
+    /// Rotated IoU above which inclined NMS suppresses a detection.
+    pub nms_thresh: f64,
+    /// Detections kept per image.
+    pub detections_per_img: usize,
+    /// λ1: weight of the RPN box loss.
+    pub lambda_rpn_reg: f64,
+    /// λ2: weight of the axis-aligned box loss.
+    pub lambda_hbox: f64,
+    /// λ3: weight of the inclined box loss.
+    pub lambda_rbox: f64,
+}
+
+impl Default for ModelConfig {
+    /// `R2cnnConfig::new()`'s values (the paper's network), without ImageNet weights.
+    fn default() -> Self {
+        let net = R2cnnConfig::new();
+        let (b, rpn, roi) = (&net.backbone, &net.rpn, &net.roi_heads);
+        ModelConfig {
+            backbone: b.depth.torchvision_name().into(),
+            trainable_layers: b.trainable_layers,
+            norm_groups: b.norm_groups,
+            weights: String::new(),
+            anchor_scales: net.anchors.scales.clone(),
+            anchor_ratios: net.anchors.ratios.clone(),
+            inclined_nms: net.inclined_nms,
+            reduce_channels: roi.reduce_channels,
+            hidden: roi.hidden,
+            rpn_post_nms_top_n_train: rpn.post_nms_top_n_train,
+            rpn_post_nms_top_n_test: rpn.post_nms_top_n_test,
+            rpn_batch_size_per_image: rpn.batch_size_per_image,
+            roi_batch_size_per_image: roi.batch_size_per_image,
+            roi_positive_fraction: roi.positive_fraction,
+            rpn_pre_nms_top_n_train: rpn.pre_nms_top_n_train,
+            rpn_pre_nms_top_n_test: rpn.pre_nms_top_n_test,
+            rpn_nms_thresh: rpn.nms_thresh,
+            rpn_fg_iou_thresh: rpn.fg_iou_thresh,
+            rpn_bg_iou_thresh: rpn.bg_iou_thresh,
+            rpn_positive_fraction: rpn.positive_fraction,
+            roi_fg_iou_thresh: roi.fg_iou_thresh,
+            roi_bg_iou_thresh: roi.bg_iou_thresh,
+            score_thresh: roi.score_thresh,
+            nms_thresh: roi.nms_thresh,
+            detections_per_img: roi.detections_per_img,
+            lambda_rpn_reg: net.lambda_rpn_reg,
+            lambda_hbox: net.lambda_hbox,
+            lambda_rbox: net.lambda_rbox,
+        }
+    }
 }
 
 /// Optimiser settings.
@@ -156,22 +224,7 @@ impl Default for TrainConfig {
                 max_train_images: 0,
                 max_test_images: 0,
             },
-            model: ModelConfig {
-                backbone: "resnet50".into(),
-                trainable_layers: 2,
-                norm_groups: 0,
-                weights: String::new(),
-                anchor_scales: vec![4.0, 8.0, 16.0, 32.0],
-                anchor_ratios: vec![0.5, 1.0, 2.0],
-                inclined_nms: true,
-                reduce_channels: 256,
-                hidden: 1024,
-                rpn_post_nms_top_n_train: 2000,
-                rpn_post_nms_top_n_test: 300,
-                rpn_batch_size_per_image: 256,
-                roi_batch_size_per_image: 128,
-                roi_positive_fraction: 0.25,
-            },
+            model: ModelConfig::default(),
             optim: OptimConfig {
                 lr: 0.001,
                 momentum: 0.9,
@@ -374,6 +427,17 @@ impl TrainConfig {
         Self::from_tree(tree)
     }
 
+    /// The test transform (centre crop `data.crop` with `data.test_pad`, resized to
+    /// `data.out_size`): what every detection and validation of this config runs through.
+    pub fn test_transform(&self) -> cornell_data::augment::TestTransform {
+        cornell_data::augment::TestTransform {
+            crop: self.data.crop,
+            pad: self.data.test_pad,
+            out_size: self.data.out_size,
+            fill: [0, 0, 0],
+        }
+    }
+
     /// The resolved configuration as TOML (written into every run directory).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("the config serialises")
@@ -382,7 +446,12 @@ impl TrainConfig {
     /// Checks values the types cannot.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError::Invalid(m));
-        if !["image", "object"].contains(&self.data.split.as_str()) {
+        if self
+            .data
+            .split
+            .parse::<cornell_data::split::SplitKind>()
+            .is_err()
+        {
             return bad(format!(
                 "data.split is `{}`, expected `image` or `object`",
                 self.data.split
@@ -394,12 +463,15 @@ impl TrainConfig {
                 self.data.fold, self.data.num_folds
             ));
         }
-        if !["resnet18", "resnet34", "resnet50", "resnet101"]
-            .contains(&self.model.backbone.as_str())
-        {
+        if ResNetDepth::from_torchvision_name(&self.model.backbone).is_none() {
+            let names: Vec<&str> = ResNetDepth::ALL
+                .iter()
+                .map(|d| d.torchvision_name())
+                .collect();
             return bad(format!(
-                "model.backbone is `{}`, expected resnet18, resnet34, resnet50 or resnet101",
-                self.model.backbone
+                "model.backbone is `{}`, expected one of {}",
+                self.model.backbone,
+                names.join(", ")
             ));
         }
         if self.model.trainable_layers > 4 {
@@ -417,11 +489,46 @@ impl TrainConfig {
         if self.model.anchor_scales.is_empty() || self.model.anchor_ratios.is_empty() {
             return bad("model.anchor_scales and model.anchor_ratios must not be empty".into());
         }
-        let f = self.model.roi_positive_fraction;
-        if !(f > 0.0 && f <= 1.0) {
-            return bad(format!(
-                "model.roi_positive_fraction must be in (0, 1], got {f}"
-            ));
+        let m = &self.model;
+        for (key, f) in [
+            ("roi_positive_fraction", m.roi_positive_fraction),
+            ("rpn_positive_fraction", m.rpn_positive_fraction),
+        ] {
+            if !(f > 0.0 && f <= 1.0) {
+                return bad(format!("model.{key} must be in (0, 1], got {f}"));
+            }
+        }
+        for (key, v) in [
+            ("rpn_nms_thresh", m.rpn_nms_thresh),
+            ("rpn_fg_iou_thresh", m.rpn_fg_iou_thresh),
+            ("rpn_bg_iou_thresh", m.rpn_bg_iou_thresh),
+            ("roi_fg_iou_thresh", m.roi_fg_iou_thresh),
+            ("roi_bg_iou_thresh", m.roi_bg_iou_thresh),
+            ("score_thresh", m.score_thresh),
+            ("nms_thresh", m.nms_thresh),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(format!("model.{key} must be in [0, 1], got {v}"));
+            }
+        }
+        for (stage, bg, fg) in [
+            ("rpn", m.rpn_bg_iou_thresh, m.rpn_fg_iou_thresh),
+            ("roi", m.roi_bg_iou_thresh, m.roi_fg_iou_thresh),
+        ] {
+            if bg > fg {
+                return bad(format!(
+                    "model.{stage}_bg_iou_thresh ({bg}) must not exceed model.{stage}_fg_iou_thresh ({fg})"
+                ));
+            }
+        }
+        for (key, v) in [
+            ("lambda_rpn_reg", m.lambda_rpn_reg),
+            ("lambda_hbox", m.lambda_hbox),
+            ("lambda_rbox", m.lambda_rbox),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return bad(format!("model.{key} must be a finite weight >= 0, got {v}"));
+            }
         }
         let d = &self.run.devices;
         if d.is_empty() || (1..d.len()).any(|i| d[..i].contains(&d[i])) {
@@ -430,62 +537,6 @@ impl TrainConfig {
             ));
         }
         Ok(())
-    }
-}
-
-/// The small CPU setting (`configs/cpu-small.toml`), compiled in: what a run without
-/// `--config` and `--dataset` uses.
-pub const CPU_SMALL: &str = include_str!("../../../configs/cpu-small.toml");
-
-/// The command-line options that describe a config, shared by `train` and `eval crossval`:
-/// `--config FILE`, `--set KEY=VALUE` (repeatable) and `--dataset DIR`.
-#[derive(clap::Args, Debug, Clone, Default)]
-pub struct ConfigArgs {
-    /// TOML overlay over the paper's defaults (see configs/). Without --config and --dataset,
-    /// configs/cpu-small.toml on the embedded data.
-    #[arg(long)]
-    pub config: Option<std::path::PathBuf>,
-    /// `key=value` overlays applied last, e.g. --set optim.epochs=10 (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
-    /// Cornell dataset folder (default: the embedded data/cornell-synth).
-    #[arg(long)]
-    pub dataset: Option<std::path::PathBuf>,
-}
-
-impl ConfigArgs {
-    /// Whether any of the three options was given.
-    pub fn any(&self) -> bool {
-        self.config.is_some() || !self.set.is_empty() || self.dataset.is_some()
-    }
-
-    /// The config these options describe: the paper's defaults, then `--config` — or, when
-    /// neither it nor `--dataset` is given, [`CPU_SMALL`] on the embedded data — then
-    /// `--dataset`, then the caller's own flags (`flags`), then the `--set` overlays, checked
-    /// with [`TrainConfig::validate`].
-    pub fn resolve(&self, flags: impl FnOnce(&mut TrainConfig)) -> anyhow::Result<TrainConfig> {
-        use anyhow::Context;
-        let mut cfg = TrainConfig::default();
-        match &self.config {
-            Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("reading {}", p.display()))?;
-                cfg = cfg.overlay_toml(&text, &p.display().to_string())?;
-            }
-            None if self.dataset.is_none() => {
-                cfg = cfg.overlay_toml(CPU_SMALL, "configs/cpu-small.toml")?;
-            }
-            None => {}
-        }
-        if let Some(d) = &self.dataset {
-            cfg.data.dataset = d.display().to_string();
-        }
-        flags(&mut cfg);
-        for s in &self.set {
-            cfg = cfg.set(s)?;
-        }
-        cfg.validate()?;
-        Ok(cfg)
     }
 }
 
@@ -589,43 +640,5 @@ mod tests {
             e,
             "config: data.fold 6 is out of range: folds are numbered 1 to 5"
         );
-    }
-
-    #[test]
-    fn command_line_order_defaults_file_dataset_flags_then_set() {
-        // Nothing given: cpu-small (ResNet-18 at 320 px) on the embedded data.
-        let none = ConfigArgs::default().resolve(|_| {}).unwrap();
-        assert_eq!(none.model.backbone, "resnet18");
-        assert_eq!((none.data.out_size, none.data.dataset.as_str()), (320, ""));
-        // A dataset alone: the paper's defaults on it.
-        let ds = ConfigArgs {
-            dataset: Some("some/cornell".into()),
-            ..ConfigArgs::default()
-        };
-        let c = ds.resolve(|_| {}).unwrap();
-        assert_eq!(c, {
-            let mut d = TrainConfig::default();
-            d.data.dataset = "some/cornell".into();
-            d
-        });
-        // The caller's flags come after the file, --set after the flags.
-        let args = ConfigArgs {
-            set: vec!["data.fold=4".into()],
-            ..ds.clone()
-        };
-        let c = args.resolve(|c| c.data.fold = 2).unwrap();
-        assert_eq!(c.data.fold, 4);
-        let c = ds.resolve(|c| c.data.fold = 2).unwrap();
-        assert_eq!(c.data.fold, 2);
-        // The result is validated; a missing file names itself.
-        let e = ds.resolve(|c| c.data.fold = 9).unwrap_err().to_string();
-        assert!(e.contains("data.fold 9 is out of range"), "{e}");
-        let missing = ConfigArgs {
-            config: Some("no/such.toml".into()),
-            ..ConfigArgs::default()
-        };
-        let e = format!("{:#}", missing.resolve(|_| {}).unwrap_err());
-        assert!(e.starts_with("reading no/such.toml"), "{e}");
-        assert!(!ConfigArgs::default().any() && ds.any() && missing.any());
     }
 }

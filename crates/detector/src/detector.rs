@@ -1,0 +1,191 @@
+//! [`Detector`]: a network with the config it was trained with, turning an original image into
+//! grasps in that image's pixels — test transform (centre crop, resize), network, inverse
+//! transform. Training's validation, `eval run` / `detect` / cross validation, and any binding
+//! call this one path.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use burn::prelude::*;
+use cornell_data::augment::TestTransform;
+use grasp_geom::{AxisBox, Point, Similarity};
+use image::RgbImage;
+use r2cnn_model::input::images_to_tensor;
+use r2cnn_model::{Grasp, R2cnn, backend};
+
+use crate::checkpoint::{Checkpoint, Progress};
+use crate::config::TrainConfig;
+use crate::network::{init_model, load_model_bytes, model_bytes};
+
+/// Which checkpoint of a run directory to load.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Which {
+    /// `best.ckpt` when the run validated, else `last.ckpt`.
+    #[default]
+    BestOrLast,
+    /// `last.ckpt`.
+    Last,
+}
+
+/// The checkpoint file a `--checkpoint` argument names: a `.ckpt` file itself, or a run
+/// directory (then `best.ckpt`, falling back to `last.ckpt`).
+pub fn checkpoint_path(arg: &Path, which: Which) -> Result<PathBuf> {
+    if arg.is_file() {
+        return Ok(arg.to_path_buf());
+    }
+    if !arg.is_dir() {
+        bail!(
+            "{}: no such checkpoint file or run directory",
+            arg.display()
+        );
+    }
+    let best = arg.join("best.ckpt");
+    let last = arg.join("last.ckpt");
+    if which == Which::BestOrLast && best.is_file() {
+        Ok(best)
+    } else if last.is_file() {
+        Ok(last)
+    } else {
+        bail!(
+            "{}: the run directory has no best.ckpt or last.ckpt",
+            arg.display()
+        )
+    }
+}
+
+/// A trained (or freshly initialised) R2CNN ready for inference, with the test transform of
+/// the config it belongs to.
+pub struct Detector {
+    model: R2cnn,
+    config: TrainConfig,
+    transform: TestTransform,
+    device: Device,
+    source: Option<PathBuf>,
+    progress: Option<Progress>,
+}
+
+impl Detector {
+    /// Wraps a network built from `config` (e.g. the training loop's current one, as
+    /// `model.valid()`) on `device`.
+    pub fn new(model: R2cnn, config: TrainConfig, device: Device) -> Self {
+        Detector {
+            transform: config.test_transform(),
+            model,
+            config,
+            device,
+            source: None,
+            progress: None,
+        }
+    }
+
+    /// A freshly initialised network of `config` on `device`; with `seed`, the same weights
+    /// every time (see [`init_model`]).
+    pub fn init(config: TrainConfig, device: Device, seed: Option<u64>) -> Self {
+        let model = init_model(&config, &device, &device, seed);
+        Self::new(model, config, device)
+    }
+
+    /// Loads a checkpoint (file or run directory, see [`checkpoint_path`]) with the config it
+    /// was made with. `device` overrides the config's `run.device`.
+    pub fn load(arg: &Path, which: Which, device: Option<&str>) -> Result<Self> {
+        let path = checkpoint_path(arg, which)?;
+        let ck = Checkpoint::read(&path)?;
+        Self::from_checkpoint(&ck, &path, device)
+    }
+
+    /// The network of a checkpoint already read; `path` names it in errors and in
+    /// [`Detector::source`].
+    pub fn from_checkpoint(ck: &Checkpoint, path: &Path, device: Option<&str>) -> Result<Self> {
+        let config = TrainConfig::default()
+            .overlay_toml(
+                &ck.config_toml,
+                &format!("{} (stored config)", path.display()),
+            )
+            .with_context(|| format!("{}: the stored config", path.display()))?;
+        let name = device.unwrap_or(&config.run.device).to_string();
+        let device = backend::device(&name, 0).map_err(anyhow::Error::msg)?;
+        let fresh = init_model(&config, &device, &device, None);
+        let model = load_model_bytes(fresh, &ck.model, path)?;
+        let mut d = Self::new(model, config, device);
+        d.source = Some(path.to_path_buf());
+        d.progress = Some(ck.progress.clone());
+        Ok(d)
+    }
+
+    /// Grasps of one original image, in its pixels, best first (after inclined NMS when it is
+    /// on). The first is the single-grasp answer. An image smaller than the config's crop is
+    /// an error.
+    pub fn detect(&self, image: &RgbImage) -> Result<Vec<Grasp>> {
+        let item = self.transform.apply(image, &[], &[])?;
+        let back = item.transform.inverse();
+        let dets = self
+            .model
+            .forward_infer(images_to_tensor(&[&item.image], &self.device));
+        Ok(dets
+            .into_iter()
+            .map(|g| Grasp {
+                rect: g.rect.transformed(&back),
+                hbox: map_box(&g.hbox, &back),
+                score: g.score,
+            })
+            .collect())
+    }
+
+    /// The network's weights as the bytes a checkpoint stores (see [`model_bytes`]).
+    pub fn weights(&self) -> Result<Vec<u8>> {
+        model_bytes(&self.model)
+    }
+
+    /// The network.
+    pub fn model(&self) -> &R2cnn {
+        &self.model
+    }
+
+    /// The config the network belongs to.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// The test transform, built once from the config.
+    pub fn transform(&self) -> &TestTransform {
+        &self.transform
+    }
+
+    /// The compute device.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// The checkpoint file the weights came from (`None` for an in-memory network).
+    pub fn source(&self) -> Option<&Path> {
+        self.source.as_deref()
+    }
+
+    /// Training progress stored with the weights (`None` for an in-memory network).
+    pub fn progress(&self) -> Option<&Progress> {
+        self.progress.as_ref()
+    }
+
+    /// Whether inclined NMS runs on the final rectangles.
+    pub fn inclined_nms(&self) -> bool {
+        self.model.config.inclined_nms
+    }
+
+    /// Turns inclined NMS on or off (it acts at inference only: the Table 1 ablation scores
+    /// one trained network both ways).
+    pub fn set_inclined_nms(&mut self, on: bool) {
+        self.model.config.inclined_nms = on;
+    }
+}
+
+/// Maps an axis-aligned box through a similarity without rotation (the test transform).
+fn map_box(b: &AxisBox, t: &Similarity) -> AxisBox {
+    let p = t.apply(Point::new(b.x1, b.y1));
+    let q = t.apply(Point::new(b.x2, b.y2));
+    AxisBox {
+        x1: p.x.min(q.x),
+        y1: p.y.min(q.y),
+        x2: p.x.max(q.x),
+        y2: p.y.max(q.y),
+    }
+}

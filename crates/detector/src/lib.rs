@@ -1,0 +1,30 @@
+//! The inference library of r2grasp: a trained R2CNN as a [`Detector`] that turns an image
+//! into grasps in its own pixels, usable without the training loop.
+//!
+//! ```no_run
+//! use detector::{Detector, Which};
+//! let det = Detector::load("runs/my-run".as_ref(), Which::BestOrLast, None)?;
+//! let image = cornell_data::load_rgb("pcd0100r.png".as_ref())?;
+//! for g in det.detect(&image)?.iter().take(1) {
+//!     println!("{:?} score {:.3}", g.rect, g.score);
+//! }
+//! # Ok::<(), anyhow::Error>(())
+//! ```
+//!
+//! - [`config`]: the run config (defaults in code, the paper's; strict TOML / `--set`
+//!   overlays), stored in every checkpoint;
+//! - [`network`]: config → `R2cnnConfig`, seeded initialisation, weights as bytes in and out;
+//! - [`checkpoint`]: the checkpoint file (atomic, checksummed);
+//! - [`detector`]: [`Detector`] (checkpoint → network + test transform → grasps);
+//! - [`fold`]: which images of the configured dataset a fold trains and tests on.
+
+pub mod checkpoint;
+pub mod config;
+pub mod detector;
+pub mod fold;
+pub mod network;
+
+pub use checkpoint::{Checkpoint, Progress};
+pub use config::TrainConfig;
+pub use detector::{Detector, Which, checkpoint_path};
+pub use r2cnn_model::Grasp;

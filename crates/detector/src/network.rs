@@ -1,0 +1,224 @@
+//! The network a config describes: its `R2cnnConfig`, seeded initialisation, and its weights
+//! as bytes (the model part of a checkpoint) in and out.
+
+use std::path::Path;
+
+use anyhow::{Result, bail};
+use burn::prelude::*;
+use burn::store::{BurnpackStore, ModuleSnapshot};
+use burn::tensor::Bytes;
+use r2cnn_model::anchors::AnchorConfig;
+use r2cnn_model::roi_heads::RoiHeadsConfig;
+use r2cnn_model::rpn::RpnConfig;
+use r2cnn_model::{R2cnn, R2cnnConfig, ResNetC4Config, ResNetDepth};
+
+use crate::checkpoint::Checkpoint;
+use crate::config::TrainConfig;
+
+/// The network a config describes: `R2cnnConfig` with every `[model]` key applied. The
+/// config is validated first ([`TrainConfig::validate`]); an unknown backbone name falls
+/// back to the default depth only for a config that skipped validation.
+pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
+    let m = &cfg.model;
+    let net = R2cnnConfig::new();
+    let depth = ResNetDepth::from_torchvision_name(&m.backbone).unwrap_or(net.backbone.depth);
+    R2cnnConfig {
+        backbone: ResNetC4Config {
+            depth,
+            trainable_layers: m.trainable_layers,
+            norm_groups: m.norm_groups,
+        },
+        anchors: AnchorConfig {
+            scales: m.anchor_scales.clone(),
+            ratios: m.anchor_ratios.clone(),
+            ..net.anchors
+        },
+        rpn: RpnConfig {
+            pre_nms_top_n_train: m.rpn_pre_nms_top_n_train,
+            post_nms_top_n_train: m.rpn_post_nms_top_n_train,
+            pre_nms_top_n_test: m.rpn_pre_nms_top_n_test,
+            post_nms_top_n_test: m.rpn_post_nms_top_n_test,
+            nms_thresh: m.rpn_nms_thresh,
+            fg_iou_thresh: m.rpn_fg_iou_thresh,
+            bg_iou_thresh: m.rpn_bg_iou_thresh,
+            batch_size_per_image: m.rpn_batch_size_per_image,
+            positive_fraction: m.rpn_positive_fraction,
+            ..net.rpn
+        },
+        roi_heads: RoiHeadsConfig {
+            reduce_channels: m.reduce_channels,
+            hidden: m.hidden,
+            fg_iou_thresh: m.roi_fg_iou_thresh,
+            bg_iou_thresh: m.roi_bg_iou_thresh,
+            batch_size_per_image: m.roi_batch_size_per_image,
+            positive_fraction: m.roi_positive_fraction,
+            score_thresh: m.score_thresh,
+            nms_thresh: m.nms_thresh,
+            detections_per_img: m.detections_per_img,
+            ..net.roi_heads
+        },
+        lambda_rpn_reg: m.lambda_rpn_reg,
+        lambda_hbox: m.lambda_hbox,
+        lambda_rbox: m.lambda_rbox,
+        inclined_nms: m.inclined_nms,
+    }
+}
+
+/// Serialises seeding and initialisation: Burn's device RNG is one stream per process, so two
+/// runs initialising at once (tests, a notebook) would draw each other's numbers.
+static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// A freshly initialised network of `cfg` on `device` (`plain` is its non-autodiff twin,
+/// which holds the RNG). With `seed`, the same seed gives the same weights, whatever other
+/// threads do. Every parameter is drawn here, under the lock: Burn initialises parameters
+/// lazily, and a draw at first use (or while loading a checkpoint over them) would interleave
+/// with another thread's seeded initialisation.
+pub fn init_model(cfg: &TrainConfig, plain: &Device, device: &Device, seed: Option<u64>) -> R2cnn {
+    let _guard = INIT
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(s) = seed {
+        plain.seed(s);
+    }
+    let model = model_config(cfg).init(device);
+    model.materialise();
+    model
+}
+
+/// The weights of `model` as burnpack bytes (ParamIds included, so optimiser state saved
+/// beside them lines up on load).
+pub fn model_bytes(model: &R2cnn) -> Result<Vec<u8>> {
+    let mut store = BurnpackStore::from_bytes(None);
+    model
+        .save_into(&mut store)
+        .map_err(|e| anyhow::anyhow!("saving the model: {e}"))?;
+    Ok(store
+        .get_bytes()
+        .map_err(|e| anyhow::anyhow!("saving the model: {e}"))?
+        .to_vec())
+}
+
+/// Loads weights saved by a run into a model built from the same config.
+pub fn load_model_bytes(mut model: R2cnn, bytes: &[u8], what: &Path) -> Result<R2cnn> {
+    let mut store = BurnpackStore::from_bytes(Some(Bytes::from_bytes_vec(bytes.to_vec())));
+    let result = model
+        .load_from(&mut store)
+        .map_err(|e| anyhow::anyhow!("{}: loading weights: {e}", what.display()))?;
+    if !result.missing.is_empty() || !result.errors.is_empty() {
+        bail!(
+            "{}: the weights do not fit this model: {result}",
+            what.display()
+        );
+    }
+    model.backbone = model.backbone.apply_freezing();
+    Ok(model)
+}
+
+/// Every float parameter of a checkpoint's network, flattened in module order, with the
+/// config it was made with (for comparing runs: resume checks, `ckpt-diff`).
+pub fn checkpoint_weights(path: &Path) -> Result<(Vec<f32>, TrainConfig)> {
+    struct Values(Vec<f32>, Option<String>);
+    impl burn::module::ModuleVisitor for Values {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            match param.val().into_data().convert::<f32>().try_to_vec::<f32>() {
+                Ok(v) => self.0.extend(v),
+                Err(e) => self.1 = Some(format!("{e:?}")),
+            }
+        }
+    }
+    let ck = Checkpoint::read(path)?;
+    let cfg = TrainConfig::default().overlay_toml(&ck.config_toml, &path.display().to_string())?;
+    let device = Device::flex();
+    let model = load_model_bytes(init_model(&cfg, &device, &device, None), &ck.model, path)?;
+    let mut v = Values(Vec::new(), None);
+    model.visit(&mut v);
+    if let Some(e) = v.1 {
+        bail!("{}: reading the weights back: {e}", path.display());
+    }
+    Ok((v.0, cfg))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_config_is_the_default_network() {
+        // ModelConfig's defaults are read from R2cnnConfig::new(), and model_config writes
+        // every key back: the round trip must give the model crate's network unchanged.
+        assert_eq!(
+            format!("{:?}", model_config(&TrainConfig::default())),
+            format!("{:?}", R2cnnConfig::new())
+        );
+    }
+
+    #[test]
+    fn every_tunable_key_reaches_the_network() {
+        let cfg = TrainConfig::default()
+            .overlay_toml(
+                "[model]\nbackbone = \"resnet18\"\nrpn_fg_iou_thresh = 0.6\nrpn_bg_iou_thresh = 0.2\n\
+                 rpn_nms_thresh = 0.65\nrpn_pre_nms_top_n_train = 123\nrpn_pre_nms_top_n_test = 77\n\
+                 rpn_positive_fraction = 0.4\nroi_fg_iou_thresh = 0.55\nroi_bg_iou_thresh = 0.45\n\
+                 score_thresh = 0.2\nnms_thresh = 0.4\ndetections_per_img = 9\n\
+                 lambda_rpn_reg = 2\nlambda_hbox = 0.5\nlambda_rbox = 3\n",
+                "test.toml",
+            )
+            .unwrap();
+        cfg.validate().unwrap();
+        let n = model_config(&cfg);
+        assert_eq!(n.backbone.depth, ResNetDepth::R18);
+        assert_eq!(
+            (n.rpn.fg_iou_thresh, n.rpn.bg_iou_thresh, n.rpn.nms_thresh),
+            (0.6, 0.2, 0.65)
+        );
+        assert_eq!(
+            (n.rpn.pre_nms_top_n_train, n.rpn.pre_nms_top_n_test),
+            (123, 77)
+        );
+        assert_eq!(n.rpn.positive_fraction, 0.4);
+        assert_eq!(
+            (n.roi_heads.fg_iou_thresh, n.roi_heads.bg_iou_thresh),
+            (0.55, 0.45)
+        );
+        assert_eq!(
+            (
+                n.roi_heads.score_thresh,
+                n.roi_heads.nms_thresh,
+                n.roi_heads.detections_per_img
+            ),
+            (0.2, 0.4, 9)
+        );
+        assert_eq!(
+            (n.lambda_rpn_reg, n.lambda_hbox, n.lambda_rbox),
+            (2.0, 0.5, 3.0)
+        );
+        // Strict like every key: out of range or inverted thresholds are named.
+        let e = cfg
+            .set("model.rpn_bg_iou_thresh=0.9")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "config: model.rpn_bg_iou_thresh (0.9) must not exceed model.rpn_fg_iou_thresh (0.6)"
+        );
+        let e = cfg
+            .set("model.nms_thresh=1.5")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "config: model.nms_thresh must be in [0, 1], got 1.5"
+        );
+        let e = cfg
+            .set("model.backbone=resnet51")
+            .unwrap()
+            .validate()
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "config: model.backbone is `resnet51`, expected one of resnet18, resnet34, resnet50, resnet101"
+        );
+    }
+}
