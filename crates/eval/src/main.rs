@@ -48,143 +48,171 @@ impl ProtocolArgs {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Score a predictions file (original image pixels) against a dataset.
-    Score {
-        /// Cornell dataset folder (default: the embedded data/cornell-synth).
-        #[arg(long)]
-        dataset: Option<PathBuf>,
-        /// The predictions JSON file.
-        #[arg(long)]
-        predictions: PathBuf,
-        #[command(flatten)]
-        protocol: ProtocolArgs,
-        /// Score only this fold's test images (with --split and --seed).
-        #[arg(long)]
-        fold: Option<usize>,
-        /// `image` or `object` (with --fold).
-        #[arg(long, default_value = "image")]
-        split: String,
-        /// Split seed (with --fold).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// `protocols`: also score under the variants found in public code, side by side.
-        #[arg(long)]
-        report: Option<String>,
-        /// Per-image results JSON.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// A contact sheet of correct and wrong predictions (PNG).
-        #[arg(long)]
-        gallery: Option<PathBuf>,
-    },
+    Score(ScoreArgs),
     /// Evaluate a trained run on its fold's test images: predictions, results, accuracy, fps.
-    Run {
-        /// Run directory (best.ckpt, else last.ckpt) or a .ckpt file.
-        #[arg(long)]
-        checkpoint: PathBuf,
-        /// Another test fold than the run's.
-        #[arg(long)]
-        fold: Option<usize>,
-        /// Another split than the run's.
-        #[arg(long)]
-        split: Option<String>,
-        /// Use last.ckpt even when best.ckpt exists.
-        #[arg(long)]
-        last: bool,
-        /// Compute device (default: the run's).
-        #[arg(long)]
-        device: Option<String>,
-        #[command(flatten)]
-        protocol: ProtocolArgs,
-        /// Untimed passes before timing.
-        #[arg(long, default_value_t = 2)]
-        warmup: usize,
-        /// Output folder (default: the run directory).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Also write gallery.png there.
-        #[arg(long)]
-        gallery: bool,
-    },
+    Run(RunArgs),
     /// Detect grasps on one image; print them as JSON, optionally draw them.
-    Detect {
-        /// Run directory or .ckpt file.
-        #[arg(long)]
-        checkpoint: PathBuf,
-        /// The image (PNG).
-        #[arg(long)]
-        image: PathBuf,
-        /// Draw the grasps into this PNG.
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Grasps to print and draw (1 = the single-grasp answer).
-        #[arg(long, default_value_t = 1)]
-        top: usize,
-        /// Compute device (default: the run's).
-        #[arg(long)]
-        device: Option<String>,
-    },
+    Detect(DetectArgs),
     /// A contact sheet of correct and wrong top-1 predictions next to the ground truth.
-    Gallery {
-        /// Cornell dataset folder (default: the embedded data).
-        #[arg(long)]
-        dataset: Option<PathBuf>,
-        /// The predictions JSON file.
-        #[arg(long)]
-        predictions: PathBuf,
-        /// The PNG to write.
-        #[arg(long)]
-        out: PathBuf,
-        /// At most this many correct and this many wrong tiles.
-        #[arg(long, default_value_t = 12)]
-        max: usize,
-    },
+    Gallery(GalleryArgs),
     /// Plot a run's metrics.jsonl (losses, validation accuracy) as a PNG.
-    Plot {
-        /// Run directory (or the metrics.jsonl itself).
-        #[arg(long)]
-        run: PathBuf,
-        /// The PNG to write (default: RUN/curves.png).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
+    Plot(PlotArgs),
     /// Five-fold cross validation: train every fold through the train library, evaluate each,
     /// report mean ± std.
-    Crossval {
-        /// `image` or `object`.
-        #[arg(long)]
-        split: String,
-        #[command(flatten)]
-        config: ConfigArgs,
-        /// Folds to run (default 1..=5).
-        #[arg(long, value_delimiter = ',')]
-        folds: Option<Vec<usize>>,
-        /// Output folder (one run per fold, crossval.md, crossval.json).
-        #[arg(long)]
-        out: PathBuf,
-        #[command(flatten)]
-        protocol: ProtocolArgs,
-    },
+    Crossval(CrossvalArgs),
     /// The paper's Table 1: anchor scales x inclined NMS x image-/object-wise.
-    Table1 {
-        /// Cornell dataset folder (not needed with --tiny).
-        #[arg(long)]
-        dataset: Option<PathBuf>,
-        /// Folder with the table1-*.toml overlays.
-        #[arg(long, default_value = "configs")]
-        configs: PathBuf,
-        /// Output folder.
-        #[arg(long)]
-        out: PathBuf,
-        /// One step per fold of a tiny network on the embedded data (what CI runs).
-        #[arg(long)]
-        tiny: bool,
-        /// Folds to run (default 1..=5).
-        #[arg(long, value_delimiter = ',')]
-        folds: Option<Vec<usize>>,
-        /// `key=value` overlays applied last (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-    },
+    Table1(Table1Args),
+}
+
+/// The options of `eval score`.
+#[derive(clap::Args, Debug)]
+struct ScoreArgs {
+    /// Cornell dataset folder (default: the embedded data/cornell-synth).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// The predictions JSON file.
+    #[arg(long)]
+    predictions: PathBuf,
+    #[command(flatten)]
+    protocol: ProtocolArgs,
+    /// Score only this fold's test images (with --split and --seed).
+    #[arg(long)]
+    fold: Option<usize>,
+    /// `image` or `object` (with --fold).
+    #[arg(long, default_value = "image")]
+    split: String,
+    /// Split seed (with --fold).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// `protocols`: also score under the variants found in public code, side by side.
+    #[arg(long)]
+    report: Option<String>,
+    /// Per-image results JSON.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// A contact sheet of correct and wrong predictions (PNG).
+    #[arg(long)]
+    gallery: Option<PathBuf>,
+}
+
+/// The options of `eval run`.
+#[derive(clap::Args, Debug)]
+struct RunArgs {
+    /// Run directory (best.ckpt, else last.ckpt) or a .ckpt file.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Another test fold than the run's.
+    #[arg(long)]
+    fold: Option<usize>,
+    /// Another split than the run's.
+    #[arg(long)]
+    split: Option<String>,
+    /// Use last.ckpt even when best.ckpt exists.
+    #[arg(long)]
+    last: bool,
+    /// Compute device (default: the run's).
+    #[arg(long)]
+    device: Option<String>,
+    #[command(flatten)]
+    protocol: ProtocolArgs,
+    /// Untimed passes before timing.
+    #[arg(long, default_value_t = 2)]
+    warmup: usize,
+    /// Output folder (default: the run directory).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also write gallery.png there.
+    #[arg(long)]
+    gallery: bool,
+}
+
+/// The options of `eval detect`.
+#[derive(clap::Args, Debug)]
+struct DetectArgs {
+    /// Run directory or .ckpt file.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// The image (PNG).
+    #[arg(long)]
+    image: PathBuf,
+    /// Draw the grasps into this PNG.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Grasps to print and draw (1 = the single-grasp answer).
+    #[arg(long, default_value_t = 1)]
+    top: usize,
+    /// Compute device (default: the run's).
+    #[arg(long)]
+    device: Option<String>,
+}
+
+/// The options of `eval gallery`.
+#[derive(clap::Args, Debug)]
+struct GalleryArgs {
+    /// Cornell dataset folder (default: the embedded data).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// The predictions JSON file.
+    #[arg(long)]
+    predictions: PathBuf,
+    /// The PNG to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// At most this many correct and this many wrong tiles.
+    #[arg(long, default_value_t = 12)]
+    max: usize,
+}
+
+/// The options of `eval plot`.
+#[derive(clap::Args, Debug)]
+struct PlotArgs {
+    /// Run directory (or the metrics.jsonl itself).
+    #[arg(long)]
+    run: PathBuf,
+    /// The PNG to write (default: RUN/curves.png).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// The options of `eval crossval`.
+#[derive(clap::Args, Debug)]
+struct CrossvalArgs {
+    /// `image` or `object`.
+    #[arg(long)]
+    split: String,
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Folds to run (default 1..=5).
+    #[arg(long, value_delimiter = ',')]
+    folds: Option<Vec<usize>>,
+    /// Output folder (one run per fold, crossval.md, crossval.json).
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    protocol: ProtocolArgs,
+}
+
+/// The options of `eval table1`.
+#[derive(clap::Args, Debug)]
+struct Table1Args {
+    /// Cornell dataset folder (not needed with --tiny).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Folder with the table1-*.toml overlays.
+    #[arg(long, default_value = "configs")]
+    configs: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// One step per fold of a tiny network on the embedded data (what CI runs).
+    #[arg(long)]
+    tiny: bool,
+    /// Folds to run (default 1..=5).
+    #[arg(long, value_delimiter = ',')]
+    folds: Option<Vec<usize>>,
+    /// `key=value` overlays applied last (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
 }
 
 fn open_dataset(dir: Option<&Path>, min_size: u32) -> Result<CornellDataset> {
@@ -241,236 +269,271 @@ fn main() -> ExitCode {
     }
 }
 
+/// One function per subcommand.
 fn dispatch(cmd: Command) -> Result<()> {
     match cmd {
-        Command::Score {
-            dataset,
-            predictions,
-            protocol,
-            fold,
-            split,
-            seed,
-            report,
-            out,
-            gallery: gallery_png,
-        } => {
-            let ds = open_dataset(dataset.as_deref(), 1)?;
-            let preds = Predictions::read(&predictions)?;
-            let scope = match fold {
-                None => Scope::All,
-                Some(f) => {
-                    let folds = Folds::new(
-                        &ds.ids(),
-                        ds.objects(),
-                        SplitConfig {
-                            kind: split.parse()?,
-                            num_folds: 5,
-                            seed,
-                        },
-                    )?;
-                    Scope::Images(format!("fold {f} ({split}-wise) test"), folds.test_ids(f)?)
-                }
-            };
-            let name = predictions.display().to_string();
-            let main = score(&ds, &scope, &preds, &name, &protocol.protocol())?;
-            print_report(&main);
-            match report.as_deref() {
-                None => {}
-                Some("protocols") => {
-                    let reports = Protocol::variants()
-                        .iter()
-                        .map(|p| score(&ds, &scope, &preds, &name, p))
-                        .collect::<Result<Vec<_>, _>>()?;
-                    println!("\nthe same predictions under the protocols found in public code:\n");
-                    print!("{}", protocols_table(&reports));
-                }
-                Some(other) => bail!("--report {other}: the only report is `protocols`"),
-            }
-            if let Some(o) = out {
-                write_json(&o, &main)?;
-                println!("per-image results: {}", o.display());
-            }
-            if let Some(g) = gallery_png {
-                write_png(&g, &gallery(&ds, &main, &GalleryOptions::default())?)?;
-                println!("gallery: {}", g.display());
-            }
-        }
-        Command::Run {
-            checkpoint,
-            fold,
-            split,
-            last,
-            device,
-            protocol,
-            warmup,
-            out,
-            gallery: want_gallery,
-        } => {
-            let which = if last { Which::Last } else { Which::BestOrLast };
-            let detector = Detector::load(&checkpoint, which, device.as_deref())?;
-            let mut cfg = detector.config().clone();
-            if let Some(f) = fold {
-                cfg.data.fold = f;
-            }
-            if let Some(s) = split {
-                cfg.data.split = s;
-            }
-            cfg.validate()?;
-            let e = evaluate(&detector, &cfg, &protocol.protocol(), warmup)?;
-            let dir = out.unwrap_or_else(|| {
-                if checkpoint.is_dir() {
-                    checkpoint.clone()
-                } else {
-                    checkpoint
-                        .parent()
-                        .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
-                }
-            });
-            println!(
-                "{}: {} on {}",
-                detector.source().unwrap_or(&checkpoint).display(),
-                e.scope,
-                dataset_dir(&cfg.data.dataset).display()
-            );
-            print_report(&e.report);
-            println!("{}", e.timing.summary_line());
-            let pp = dir.join("predictions.json");
-            e.predictions
-                .write(&pp)
-                .with_context(|| format!("writing {}", pp.display()))?;
-            let rp = dir.join("results.json");
-            write_json(&rp, &e.report)?;
-            println!(
-                "predictions: {}\nper-image results: {}",
-                pp.display(),
-                rp.display()
-            );
-            if want_gallery {
-                let ds = Fold::open(&cfg)?.dataset;
-                let g = dir.join("gallery.png");
-                let opts = GalleryOptions {
-                    crop: cfg.data.crop,
-                    ..GalleryOptions::default()
-                };
-                write_png(&g, &gallery(&ds, &e.report, &opts)?)?;
-                println!("gallery: {}", g.display());
-            }
-        }
-        Command::Detect {
-            checkpoint,
-            image,
-            out,
-            top,
-            device,
-        } => {
-            let detector = Detector::load(&checkpoint, Which::BestOrLast, device.as_deref())?;
-            let img = cornell_data::load_rgb(&image)?;
-            let grasps = detector.detect(&img)?;
-            let shown: Vec<PredictedGrasp> = grasps
-                .iter()
-                .take(top)
-                .map(|g| PredictedGrasp::from_rect(&g.rect, g.score))
-                .collect();
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&json!({
-                    "image": image.display().to_string(),
-                    "checkpoint": detector.source().map(|p| p.display().to_string()),
-                    "inclined_nms": detector.inclined_nms(),
-                    "detections": grasps.len(),
-                    "grasps": shown,
-                }))?
-            );
-            if let Some(o) = out {
-                let pairs: Vec<_> = grasps.iter().map(|g| (g.rect, g.score)).collect();
-                write_png(&o, &overlay(&img, &pairs, top))?;
-                eprintln!("overlay: {}", o.display());
-            }
-        }
-        Command::Gallery {
-            dataset,
-            predictions,
-            out,
-            max,
-        } => {
-            let ds = open_dataset(dataset.as_deref(), 1)?;
-            let preds = Predictions::read(&predictions)?;
-            let ids: Vec<_> = preds
-                .images
-                .iter()
-                .filter_map(|i| i.id.parse().ok())
-                .collect();
-            let report = score(
-                &ds,
-                &Scope::Images("predicted".into(), ids),
-                &preds,
-                &predictions.display().to_string(),
-                &Protocol::paper(),
-            )?;
-            let opts = GalleryOptions {
-                max_per_class: max,
-                ..GalleryOptions::default()
-            };
-            write_png(&out, &gallery(&ds, &report, &opts)?)?;
-            println!("{}\ngallery: {}", report.summary_line(), out.display());
-        }
-        Command::Plot { run, out } => {
-            let metrics = if run.is_dir() {
-                run.join("metrics.jsonl")
-            } else {
-                run.clone()
-            };
-            let curves = plot::read_metrics(&metrics)?;
-            let out = out.unwrap_or_else(|| {
-                metrics
-                    .parent()
-                    .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
-                    .join("curves.png")
-            });
-            write_png(&out, &plot::render(&curves, &metrics.display().to_string()))?;
-            println!("curves: {}", out.display());
-        }
-        Command::Crossval {
-            split,
-            config,
-            folds,
-            out,
-            protocol,
-        } => {
-            let cfg = config.resolve(|cfg| cfg.data.split = split)?;
-            let folds = folds.unwrap_or_else(|| (1..=cfg.data.num_folds).collect());
-            let cv = cross_validate(&cfg, &folds, &out, &protocol.protocol(), false)?;
-            let title = format!("Cross validation ({}-wise)", cv.split);
-            cv.write(&out, &title)?;
-            print!("\n{}", cv.markdown(&title));
-            println!("\nwritten: {}/crossval.md, crossval.json", out.display());
-        }
-        Command::Table1 {
-            dataset,
-            configs,
-            out,
-            tiny,
-            folds,
-            set,
-        } => {
-            let opts = Table1Options {
-                dataset,
-                configs_dir: configs,
-                out: out.clone(),
-                tiny,
-                folds: folds.unwrap_or_else(|| (1..=5).collect()),
-                sets: set,
-                quiet: tiny,
-            };
-            let cells = reproduce_table1(&opts)?;
-            let md = std::fs::read_to_string(out.join("table1.md"))?;
-            print!("{md}");
-            println!(
-                "\n{} cells written to {}/table1.md and table1.json",
-                cells.len(),
-                out.display()
-            );
-        }
+        Command::Score(a) => score_command(a),
+        Command::Run(a) => run_command(a),
+        Command::Detect(a) => detect_command(a),
+        Command::Gallery(a) => gallery_command(a),
+        Command::Plot(a) => plot_command(a),
+        Command::Crossval(a) => crossval_command(a),
+        Command::Table1(a) => table1_command(a),
     }
+}
+
+/// `eval score`: score a predictions file (original image pixels) against a dataset.
+fn score_command(args: ScoreArgs) -> Result<()> {
+    let ScoreArgs {
+        dataset,
+        predictions,
+        protocol,
+        fold,
+        split,
+        seed,
+        report,
+        out,
+        gallery: gallery_png,
+    } = args;
+    let ds = open_dataset(dataset.as_deref(), 1)?;
+    let preds = Predictions::read(&predictions)?;
+    let scope = match fold {
+        None => Scope::All,
+        Some(f) => {
+            let folds = Folds::new(
+                &ds.ids(),
+                ds.objects(),
+                SplitConfig {
+                    kind: split.parse()?,
+                    num_folds: 5,
+                    seed,
+                },
+            )?;
+            Scope::Images(format!("fold {f} ({split}-wise) test"), folds.test_ids(f)?)
+        }
+    };
+    let name = predictions.display().to_string();
+    let main = score(&ds, &scope, &preds, &name, &protocol.protocol())?;
+    print_report(&main);
+    match report.as_deref() {
+        None => {}
+        Some("protocols") => {
+            let reports = Protocol::variants()
+                .iter()
+                .map(|p| score(&ds, &scope, &preds, &name, p))
+                .collect::<Result<Vec<_>, _>>()?;
+            println!("\nthe same predictions under the protocols found in public code:\n");
+            print!("{}", protocols_table(&reports));
+        }
+        Some(other) => bail!("--report {other}: the only report is `protocols`"),
+    }
+    if let Some(o) = out {
+        write_json(&o, &main)?;
+        println!("per-image results: {}", o.display());
+    }
+    if let Some(g) = gallery_png {
+        write_png(&g, &gallery(&ds, &main, &GalleryOptions::default())?)?;
+        println!("gallery: {}", g.display());
+    }
+    Ok(())
+}
+
+/// `eval run`: evaluate a trained run on its fold's test images: predictions, results, accuracy, fps.
+fn run_command(args: RunArgs) -> Result<()> {
+    let RunArgs {
+        checkpoint,
+        fold,
+        split,
+        last,
+        device,
+        protocol,
+        warmup,
+        out,
+        gallery: want_gallery,
+    } = args;
+    let which = if last { Which::Last } else { Which::BestOrLast };
+    let detector = Detector::load(&checkpoint, which, device.as_deref())?;
+    let mut cfg = detector.config().clone();
+    if let Some(f) = fold {
+        cfg.data.fold = f;
+    }
+    if let Some(s) = split {
+        cfg.data.split = s;
+    }
+    cfg.validate()?;
+    let e = evaluate(&detector, &cfg, &protocol.protocol(), warmup)?;
+    let dir = out.unwrap_or_else(|| {
+        if checkpoint.is_dir() {
+            checkpoint.clone()
+        } else {
+            checkpoint
+                .parent()
+                .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+        }
+    });
+    println!(
+        "{}: {} on {}",
+        detector.source().unwrap_or(&checkpoint).display(),
+        e.scope,
+        dataset_dir(&cfg.data.dataset).display()
+    );
+    print_report(&e.report);
+    println!("{}", e.timing.summary_line());
+    let pp = dir.join("predictions.json");
+    e.predictions
+        .write(&pp)
+        .with_context(|| format!("writing {}", pp.display()))?;
+    let rp = dir.join("results.json");
+    write_json(&rp, &e.report)?;
+    println!(
+        "predictions: {}\nper-image results: {}",
+        pp.display(),
+        rp.display()
+    );
+    if want_gallery {
+        let ds = Fold::open(&cfg)?.dataset;
+        let g = dir.join("gallery.png");
+        let opts = GalleryOptions {
+            crop: cfg.data.crop,
+            ..GalleryOptions::default()
+        };
+        write_png(&g, &gallery(&ds, &e.report, &opts)?)?;
+        println!("gallery: {}", g.display());
+    }
+    Ok(())
+}
+
+/// `eval detect`: detect grasps on one image; print them as JSON, optionally draw them.
+fn detect_command(args: DetectArgs) -> Result<()> {
+    let DetectArgs {
+        checkpoint,
+        image,
+        out,
+        top,
+        device,
+    } = args;
+    let detector = Detector::load(&checkpoint, Which::BestOrLast, device.as_deref())?;
+    let img = cornell_data::load_rgb(&image)?;
+    let grasps = detector.detect(&img)?;
+    let shown: Vec<PredictedGrasp> = grasps
+        .iter()
+        .take(top)
+        .map(|g| PredictedGrasp::from_rect(&g.rect, g.score))
+        .collect();
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&json!({
+            "image": image.display().to_string(),
+            "checkpoint": detector.source().map(|p| p.display().to_string()),
+            "inclined_nms": detector.inclined_nms(),
+            "detections": grasps.len(),
+            "grasps": shown,
+        }))?
+    );
+    if let Some(o) = out {
+        let pairs: Vec<_> = grasps.iter().map(|g| (g.rect, g.score)).collect();
+        write_png(&o, &overlay(&img, &pairs, top))?;
+        eprintln!("overlay: {}", o.display());
+    }
+    Ok(())
+}
+
+/// `eval gallery`: a contact sheet of correct and wrong top-1 predictions next to the ground truth.
+fn gallery_command(args: GalleryArgs) -> Result<()> {
+    let GalleryArgs {
+        dataset,
+        predictions,
+        out,
+        max,
+    } = args;
+    let ds = open_dataset(dataset.as_deref(), 1)?;
+    let preds = Predictions::read(&predictions)?;
+    let ids: Vec<_> = preds
+        .images
+        .iter()
+        .filter_map(|i| i.id.parse().ok())
+        .collect();
+    let report = score(
+        &ds,
+        &Scope::Images("predicted".into(), ids),
+        &preds,
+        &predictions.display().to_string(),
+        &Protocol::paper(),
+    )?;
+    let opts = GalleryOptions {
+        max_per_class: max,
+        ..GalleryOptions::default()
+    };
+    write_png(&out, &gallery(&ds, &report, &opts)?)?;
+    println!("{}\ngallery: {}", report.summary_line(), out.display());
+    Ok(())
+}
+
+/// `eval plot`: plot a run's metrics.jsonl (losses, validation accuracy) as a PNG.
+fn plot_command(args: PlotArgs) -> Result<()> {
+    let PlotArgs { run, out } = args;
+    let metrics = if run.is_dir() {
+        run.join("metrics.jsonl")
+    } else {
+        run.clone()
+    };
+    let curves = plot::read_metrics(&metrics)?;
+    let out = out.unwrap_or_else(|| {
+        metrics
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+            .join("curves.png")
+    });
+    write_png(&out, &plot::render(&curves, &metrics.display().to_string()))?;
+    println!("curves: {}", out.display());
+    Ok(())
+}
+
+/// `eval crossval`: five-fold cross validation: train every fold through the train library, evaluate each, report mean ± std.
+fn crossval_command(args: CrossvalArgs) -> Result<()> {
+    let CrossvalArgs {
+        split,
+        config,
+        folds,
+        out,
+        protocol,
+    } = args;
+    let cfg = config.resolve(|cfg| cfg.data.split = split)?;
+    let folds = folds.unwrap_or_else(|| (1..=cfg.data.num_folds).collect());
+    let cv = cross_validate(&cfg, &folds, &out, &protocol.protocol(), false)?;
+    let title = format!("Cross validation ({}-wise)", cv.split);
+    cv.write(&out, &title)?;
+    print!("\n{}", cv.markdown(&title));
+    println!("\nwritten: {}/crossval.md, crossval.json", out.display());
+    Ok(())
+}
+
+/// `eval table1`: the paper's Table 1: anchor scales x inclined NMS x image-/object-wise.
+fn table1_command(args: Table1Args) -> Result<()> {
+    let Table1Args {
+        dataset,
+        configs,
+        out,
+        tiny,
+        folds,
+        set,
+    } = args;
+    let opts = Table1Options {
+        dataset,
+        configs_dir: configs,
+        out: out.clone(),
+        tiny,
+        folds: folds.unwrap_or_else(|| (1..=5).collect()),
+        sets: set,
+        quiet: tiny,
+    };
+    let cells = reproduce_table1(&opts)?;
+    let md = std::fs::read_to_string(out.join("table1.md"))?;
+    print!("{md}");
+    println!(
+        "\n{} cells written to {}/table1.md and table1.json",
+        cells.len(),
+        out.display()
+    );
     Ok(())
 }

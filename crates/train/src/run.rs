@@ -209,140 +209,257 @@ pub fn validate(detector: &Detector, data: &mut FoldData) -> Result<(usize, usiz
     Ok((correct, ids.len()))
 }
 
-/// Runs (or resumes) training as configured.
-pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
-    cfg.validate()?;
-    let dir = &opts.out_dir;
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("creating the run directory {}", dir.display()))?;
-    let last = dir.join("last.ckpt");
-    let best = dir.join("best.ckpt");
-    let resolved = cfg.to_toml();
+/// Whether an epoch ran to its end or the run reached `run.max_steps` inside it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum EpochEnd {
+    /// Every step of the epoch ran: validate and checkpoint.
+    Complete,
+    /// The step cap was reached: stop without the epoch's end (its checkpoint is written).
+    Capped,
+}
 
-    let devices: Vec<Device> = cfg
-        .run
-        .devices
-        .iter()
-        .map(|&i| backend::device(&cfg.run.device, i).map(|d| d.autodiff()))
-        .collect::<Result<_, _>>()
-        .map_err(anyhow::Error::msg)?;
-    let plain = backend::device(&cfg.run.device, cfg.run.devices[0]).map_err(anyhow::Error::msg)?;
-    let device = devices[0].clone();
-    let mut model = init_model(cfg, &plain, &device, Some(cfg.run.seed));
-    if !cfg.model.weights.is_empty() {
-        let (b, report) = load_torchvision(model.backbone, Path::new(&cfg.model.weights))?;
-        model.backbone = b;
-        if !opts.quiet {
-            println!(
-                "loaded {} backbone tensors from {}",
-                report.loaded, cfg.model.weights
-            );
+/// A run in progress: what the loop carries from step to step.
+struct Session<'a> {
+    cfg: &'a TrainConfig,
+    opts: &'a RunOptions,
+    /// The resolved config as TOML (written to `config.toml` and into every checkpoint).
+    resolved: String,
+    /// The training devices (autodiff), one per data-parallel shard.
+    devices: Vec<Device>,
+    /// The first device without autodiff (initialisation RNG, validation).
+    plain: Device,
+    optim: burn::optim::ModuleOptimizer,
+    progress: Progress,
+    metrics: Metrics,
+    data: FoldData,
+    summary: RunSummary,
+}
+
+impl<'a> Session<'a> {
+    /// Setup: the run directory, the devices, the seeded network (ImageNet weights when
+    /// configured), the optimiser, and either the checkpoint to resume from or a fresh
+    /// `config.toml`; then the metrics log and the fold's data. The network travels beside
+    /// the session (each optimiser step consumes it and returns the next one).
+    fn start(cfg: &'a TrainConfig, opts: &'a RunOptions) -> Result<(Self, R2cnn)> {
+        cfg.validate()?;
+        let dir = &opts.out_dir;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the run directory {}", dir.display()))?;
+        let resolved = cfg.to_toml();
+        let devices: Vec<Device> = cfg
+            .run
+            .devices
+            .iter()
+            .map(|&i| backend::device(&cfg.run.device, i).map(|d| d.autodiff()))
+            .collect::<Result<_, _>>()
+            .map_err(anyhow::Error::msg)?;
+        let plain =
+            backend::device(&cfg.run.device, cfg.run.devices[0]).map_err(anyhow::Error::msg)?;
+        let mut model = init_model(cfg, &plain, &devices[0], Some(cfg.run.seed));
+        if !cfg.model.weights.is_empty() {
+            let (b, report) = load_torchvision(model.backbone, Path::new(&cfg.model.weights))?;
+            model.backbone = b;
+            if !opts.quiet {
+                println!(
+                    "loaded {} backbone tensors from {}",
+                    report.loaded, cfg.model.weights
+                );
+            }
         }
-    }
-    let sgd = SgdSettings {
-        momentum: cfg.optim.momentum,
-        dampening: cfg.optim.dampening,
-        weight_decay: cfg.optim.weight_decay,
-    };
-    let mut optim = sgd.init();
-    let mut progress = Progress {
-        epoch: 0,
-        step_in_epoch: 0,
-        global_step: 0,
-        best_accuracy: -1.0,
-    };
-    let no_checkpoint_yet = !last.exists() && !dir.join(PREVIOUS).exists();
-    if opts.resume && no_checkpoint_yet {
-        // Killed before its first checkpoint: nothing to lose, start over with the run's config.
-        if !opts.quiet {
-            eprintln!(
-                "warning: {} has no checkpoint yet; starting the run from the beginning",
-                dir.display()
-            );
+        let sgd = SgdSettings {
+            momentum: cfg.optim.momentum,
+            dampening: cfg.optim.dampening,
+            weight_decay: cfg.optim.weight_decay,
+        };
+        let mut optim = sgd.init();
+        let mut progress = Progress {
+            epoch: 0,
+            step_in_epoch: 0,
+            global_step: 0,
+            best_accuracy: -1.0,
+        };
+        let no_checkpoint_yet = !dir.join("last.ckpt").exists() && !dir.join(PREVIOUS).exists();
+        if opts.resume && no_checkpoint_yet {
+            // Killed before its first checkpoint: nothing to lose, start over with the run's config.
+            if !opts.quiet {
+                eprintln!(
+                    "warning: {} has no checkpoint yet; starting the run from the beginning",
+                    dir.display()
+                );
+            }
+            std::fs::write(dir.join("metrics.jsonl"), "")
+                .with_context(|| format!("truncating {}/metrics.jsonl", dir.display()))?;
         }
-        std::fs::write(dir.join("metrics.jsonl"), "")
-            .with_context(|| format!("truncating {}/metrics.jsonl", dir.display()))?;
-    }
-    if opts.resume && !no_checkpoint_yet {
-        let (ck, used) = resume_checkpoint(dir, &resolved, opts.quiet)?;
-        model = load_model_bytes(model, &ck.model, &used)?;
-        optim = optim
-            .from_bytes(Bytes::from_bytes_vec(ck.optim))
-            .map_err(|e| anyhow::anyhow!("{}: optimiser state: {e:?}", used.display()))?;
-        progress = ck.progress;
-        drop_metrics_after(&dir.join("metrics.jsonl"), progress.global_step)?;
-        if !opts.quiet {
-            println!(
-                "resuming {} at epoch {} step {} (global step {})",
-                dir.display(),
-                progress.epoch + 1,
-                progress.step_in_epoch,
-                progress.global_step
-            );
+        if opts.resume && !no_checkpoint_yet {
+            let (ck, used) = resume_checkpoint(dir, &resolved, opts.quiet)?;
+            model = load_model_bytes(model, &ck.model, &used)?;
+            optim = optim
+                .from_bytes(Bytes::from_bytes_vec(ck.optim))
+                .map_err(|e| anyhow::anyhow!("{}: optimiser state: {e:?}", used.display()))?;
+            progress = ck.progress;
+            drop_metrics_after(&dir.join("metrics.jsonl"), progress.global_step)?;
+            if !opts.quiet {
+                println!(
+                    "resuming {} at epoch {} step {} (global step {})",
+                    dir.display(),
+                    progress.epoch + 1,
+                    progress.step_in_epoch,
+                    progress.global_step
+                );
+            }
+        } else {
+            std::fs::write(dir.join("config.toml"), &resolved)
+                .with_context(|| format!("writing {}/config.toml", dir.display()))?;
         }
-    } else {
-        std::fs::write(dir.join("config.toml"), &resolved)
-            .with_context(|| format!("writing {}/config.toml", dir.display()))?;
-    }
-    let mut metrics = Metrics(
-        FsOpen::new()
-            .create(true)
-            .append(true)
-            .open(dir.join("metrics.jsonl"))
-            .with_context(|| format!("opening {}/metrics.jsonl", dir.display()))?,
-    );
-    let mut data = FoldData::new(cfg)?;
-    if !opts.quiet {
-        for w in &data.warnings {
-            eprintln!("warning: {w}");
-        }
-        println!(
-            "run {}: fold {} ({}-wise), {} training images x {} copies, {} test images, {}",
-            dir.display(),
-            cfg.data.fold,
-            cfg.data.split,
-            data.train.len(),
-            cfg.data.copies,
-            data.test.len(),
-            cfg.model.backbone
+        let metrics = Metrics(
+            FsOpen::new()
+                .create(true)
+                .append(true)
+                .open(dir.join("metrics.jsonl"))
+                .with_context(|| format!("opening {}/metrics.jsonl", dir.display()))?,
         );
+        let data = FoldData::new(cfg)?;
+        if !opts.quiet {
+            for w in &data.warnings {
+                eprintln!("warning: {w}");
+            }
+            println!(
+                "run {}: fold {} ({}-wise), {} training images x {} copies, {} test images, {}",
+                dir.display(),
+                cfg.data.fold,
+                cfg.data.split,
+                data.train.len(),
+                cfg.data.copies,
+                data.test.len(),
+                cfg.model.backbone
+            );
+        }
+        let summary = RunSummary {
+            run_dir: dir.clone(),
+            global_step: progress.global_step,
+            losses: Vec::new(),
+            validations: Vec::new(),
+            best_accuracy: None,
+        };
+        let session = Session {
+            cfg,
+            opts,
+            resolved,
+            devices,
+            plain,
+            optim,
+            progress,
+            metrics,
+            data,
+            summary,
+        };
+        Ok((session, model))
     }
-    let save = |model: &R2cnn,
-                optim: &burn::optim::ModuleOptimizer,
-                p: &Progress,
-                path: &Path|
-     -> Result<()> {
-        let optim_bytes = optim
+
+    fn last(&self) -> PathBuf {
+        self.opts.out_dir.join("last.ckpt")
+    }
+
+    /// Checkpoint: writes `model`, the optimiser and the progress to `path`;
+    /// `last.ckpt` keeps its predecessor as `prev.ckpt`, the fallback of `--resume`.
+    fn save(&self, model: &R2cnn, path: &Path) -> Result<()> {
+        let optim_bytes = self
+            .optim
             .into_bytes()
             .map_err(|e| anyhow::anyhow!("saving the optimiser: {e:?}"))?
             .to_vec();
         let ck = Checkpoint {
-            progress: p.clone(),
-            config_toml: resolved.clone(),
+            progress: self.progress.clone(),
+            config_toml: self.resolved.clone(),
             model: model_bytes(model)?,
             optim: optim_bytes,
         };
-        // `last.ckpt` keeps its predecessor as `prev.ckpt`, the fallback of `--resume`.
-        let previous = (path == last.as_path()).then(|| dir.join(PREVIOUS));
+        let previous = (path == self.last().as_path()).then(|| self.opts.out_dir.join(PREVIOUS));
         ck.write_with_previous(path, previous.as_deref())
             .map_err(anyhow::Error::from)
-    };
+    }
 
-    let seed = cfg.run.seed;
-    let batch = cfg.optim.batch_size;
-    let mut summary = RunSummary {
-        run_dir: dir.clone(),
-        global_step: progress.global_step,
-        losses: Vec::new(),
-        validations: Vec::new(),
-        best_accuracy: None,
-    };
-    let interactive = !opts.quiet && std::io::stdout().is_terminal();
-    'epochs: for epoch in progress.epoch..cfg.optim.epochs {
-        let mut keys: Vec<AugmentKey> = data.augment.epoch_keys(seed, epoch as u64, &data.train);
+    /// One optimiser step on a batch, on one device or split over several: the next
+    /// network and the named losses, checked finite BEFORE the step (a non-finite loss is
+    /// never applied).
+    fn step(
+        &mut self,
+        model: R2cnn,
+        images: &[image::RgbImage],
+        targets: &[Vec<grasp_geom::GraspRect>],
+        epoch: usize,
+        step: usize,
+        lr: f64,
+    ) -> Result<(R2cnn, Vec<(&'static str, f64)>)> {
+        let key = [self.cfg.run.seed, 0xBA7C, self.progress.global_step as u64];
+        let (values, grads) = if self.devices.len() == 1 {
+            let x = images_to_tensor(&images.iter().collect::<Vec<_>>(), &self.devices[0]);
+            let mut rng = SplitMix64::from_key(&key);
+            let losses = model.forward_train(x, targets, &mut rng);
+            let values = losses.values();
+            let grads = GradientsParams::from_grads(losses.total().backward(), &model);
+            (values, grads)
+        } else {
+            data_parallel_losses(&model, &self.devices, images, targets, key)
+        };
+        check_finite(&values, epoch, step, &self.last())?;
+        Ok((self.optim.step(lr, model, grads), values))
+    }
+
+    /// Logging: a `metrics.jsonl` record every `run.log_every` steps, and the same on the
+    /// progress bar (a terminal) or as a line (otherwise).
+    fn log_step(
+        &mut self,
+        values: &[(&'static str, f64)],
+        (epoch, step, steps): (usize, usize, usize),
+        lr: f64,
+        ips: f64,
+        bar: Option<&ProgressBar>,
+    ) -> Result<()> {
+        if self.progress.global_step % self.cfg.run.log_every.max(1) != 0 {
+            return Ok(());
+        }
+        let total: f64 = values.iter().map(|(_, v)| v).sum();
+        let mut rec = json!({"kind": "step", "epoch": epoch + 1, "step": step, "global_step": self.progress.global_step, "lr": lr, "loss": total, "images_per_s": ips});
+        for (k, v) in values {
+            rec[*k] = json!(v);
+        }
+        self.metrics.log(rec)?;
+        let msg = format!(
+            "loss {total:.4} ({}) {ips:.2} img/s",
+            values
+                .iter()
+                .map(|(k, v)| format!("{k} {v:.3}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        match bar {
+            Some(b) => b.set_message(msg),
+            None if !self.opts.quiet => println!(
+                "epoch {}/{} step {}/{} {msg}",
+                epoch + 1,
+                self.cfg.optim.epochs,
+                step + 1,
+                steps
+            ),
+            None => {}
+        }
+        Ok(())
+    }
+
+    /// The steps of one epoch (from `progress.step_in_epoch` on, for a resumed run), with a
+    /// `last.ckpt` every `run.checkpoint_every` steps and at the step cap.
+    fn run_epoch(&mut self, mut model: R2cnn, epoch: usize) -> Result<(R2cnn, EpochEnd)> {
+        let cfg = self.cfg;
+        let (seed, batch) = (cfg.run.seed, cfg.optim.batch_size);
+        let mut keys: Vec<AugmentKey> =
+            self.data
+                .augment
+                .epoch_keys(seed, epoch as u64, &self.data.train);
         SplitMix64::from_key(&[seed, 0x0D0E, epoch as u64]).shuffle(&mut keys);
         let steps = keys.len().div_ceil(batch);
         let lr = learning_rate(cfg, epoch);
+        let interactive = !self.opts.quiet && std::io::stdout().is_terminal();
         let bar = interactive.then(|| {
             let b = ProgressBar::new(steps as u64);
             b.set_style(
@@ -353,119 +470,106 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
                 .progress_chars("=> "),
             );
             b.set_prefix(format!("{}/{}", epoch + 1, cfg.optim.epochs));
-            b.set_position(progress.step_in_epoch as u64);
+            b.set_position(self.progress.step_in_epoch as u64);
             b
         });
         let t_epoch = Instant::now();
         let mut images_done = 0usize;
-        for step in progress.step_in_epoch..steps {
-            if cfg.run.max_steps > 0 && progress.global_step >= cfg.run.max_steps {
+        for step in self.progress.step_in_epoch..steps {
+            if cfg.run.max_steps > 0 && self.progress.global_step >= cfg.run.max_steps {
                 // A resumed run that had already reached its cap.
-                break 'epochs;
+                return Ok((model, EpochEnd::Capped));
             }
             let mut images = Vec::new();
             let mut targets = Vec::new();
             for key in &keys[step * batch..((step + 1) * batch).min(keys.len())] {
-                let item = data.train_item(*key)?;
+                let item = self.data.train_item(*key)?;
                 if !item.positives.is_empty() {
                     images.push(item.image);
                     targets.push(item.positives);
                 }
             }
             if !images.is_empty() {
-                let key = [seed, 0xBA7C, progress.global_step as u64];
-                let (values, grads) = if devices.len() == 1 {
-                    let x = images_to_tensor(&images.iter().collect::<Vec<_>>(), &device);
-                    let mut rng = SplitMix64::from_key(&key);
-                    let losses = model.forward_train(x, &targets, &mut rng);
-                    let values = losses.values();
-                    let grads = GradientsParams::from_grads(losses.total().backward(), &model);
-                    (values, grads)
-                } else {
-                    data_parallel_losses(&model, &devices, &images, &targets, key)
-                };
-                // Checked before the step: a non-finite loss is never applied.
-                check_finite(&values, epoch, step, &last)?;
-                let total: f64 = values.iter().map(|(_, v)| v).sum();
-                model = optim.step(lr, model, grads);
-                summary.losses.push(total);
+                let values;
+                (model, values) = self.step(model, &images, &targets, epoch, step, lr)?;
+                self.summary
+                    .losses
+                    .push(values.iter().map(|(_, v)| v).sum());
                 images_done += images.len();
-                if progress.global_step % cfg.run.log_every.max(1) == 0 {
-                    let ips = images_done as f64 / t_epoch.elapsed().as_secs_f64();
-                    let mut rec = json!({"kind": "step", "epoch": epoch + 1, "step": step, "global_step": progress.global_step, "lr": lr, "loss": total, "images_per_s": ips});
-                    for (k, v) in &values {
-                        rec[*k] = json!(v);
-                    }
-                    metrics.log(rec)?;
-                    let msg = format!(
-                        "loss {total:.4} ({}) {ips:.2} img/s",
-                        values
-                            .iter()
-                            .map(|(k, v)| format!("{k} {v:.3}"))
-                            .collect::<Vec<_>>()
-                            .join(" ")
-                    );
-                    match &bar {
-                        Some(b) => b.set_message(msg),
-                        None if !opts.quiet => println!(
-                            "epoch {}/{} step {}/{} {msg}",
-                            epoch + 1,
-                            cfg.optim.epochs,
-                            step + 1,
-                            steps
-                        ),
-                        None => {}
-                    }
-                }
+                let ips = images_done as f64 / t_epoch.elapsed().as_secs_f64();
+                self.log_step(&values, (epoch, step, steps), lr, ips, bar.as_ref())?;
             }
-            progress.global_step += 1;
-            progress.step_in_epoch = step + 1;
+            self.progress.global_step += 1;
+            self.progress.step_in_epoch = step + 1;
             if let Some(b) = &bar {
                 b.set_position((step + 1) as u64);
             }
-            let capped = cfg.run.max_steps > 0 && progress.global_step >= cfg.run.max_steps;
+            let capped = cfg.run.max_steps > 0 && self.progress.global_step >= cfg.run.max_steps;
             if capped
                 || (cfg.run.checkpoint_every > 0
-                    && progress.global_step % cfg.run.checkpoint_every == 0)
+                    && self.progress.global_step % cfg.run.checkpoint_every == 0)
             {
-                save(&model, &optim, &progress, &last)?;
+                self.save(&model, &self.last())?;
             }
             if capped {
-                break 'epochs;
+                return Ok((model, EpochEnd::Capped));
             }
         }
         if let Some(b) = bar {
             b.finish();
         }
-        progress.epoch = epoch + 1;
-        progress.step_in_epoch = 0;
+        Ok((model, EpochEnd::Complete))
+    }
+
+    /// The epoch's end: validation every `run.validate_every` epochs (a better accuracy
+    /// writes `best.ckpt`), then `last.ckpt`.
+    fn end_epoch(&mut self, model: &R2cnn, epoch: usize) -> Result<()> {
+        let cfg = self.cfg;
+        self.progress.epoch = epoch + 1;
+        self.progress.step_in_epoch = 0;
         if cfg.run.validate_every > 0
             && (epoch + 1) % cfg.run.validate_every == 0
-            && !data.test.is_empty()
+            && !self.data.test.is_empty()
         {
-            let detector = Detector::new(model.valid(), cfg.clone(), plain.clone());
-            let (correct, total) = validate(&detector, &mut data)?;
+            let detector = Detector::new(model.valid(), cfg.clone(), self.plain.clone());
+            let (correct, total) = validate(&detector, &mut self.data)?;
             let acc = correct as f64 / total as f64;
-            summary.validations.push((epoch + 1, acc));
-            metrics.log(json!({"kind": "val", "epoch": epoch + 1, "global_step": progress.global_step, "accuracy": acc, "correct": correct, "total": total}))?;
-            if !opts.quiet {
+            self.summary.validations.push((epoch + 1, acc));
+            self.metrics.log(json!({"kind": "val", "epoch": epoch + 1, "global_step": self.progress.global_step, "accuracy": acc, "correct": correct, "total": total}))?;
+            if !self.opts.quiet {
                 println!(
                     "epoch {}: validation accuracy {:.1}% ({correct}/{total}), rectangle metric (30°, Jaccard > 0.25)",
                     epoch + 1,
                     100.0 * acc
                 );
             }
-            if acc > progress.best_accuracy {
-                progress.best_accuracy = acc;
-                save(&model, &optim, &progress, &best)?;
+            if acc > self.progress.best_accuracy {
+                self.progress.best_accuracy = acc;
+                self.save(model, &self.opts.out_dir.join("best.ckpt"))?;
             }
         }
-        save(&model, &optim, &progress, &last)?;
+        self.save(model, &self.last())
     }
-    summary.global_step = progress.global_step;
-    summary.best_accuracy = (progress.best_accuracy >= 0.0).then_some(progress.best_accuracy);
+}
+
+/// Runs (or resumes) training as configured: setup, then each epoch's steps and its end
+/// (validation, checkpoints), until `optim.epochs` or `run.max_steps`.
+pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
+    let (mut session, mut model) = Session::start(cfg, opts)?;
+    for epoch in session.progress.epoch..cfg.optim.epochs {
+        let end;
+        (model, end) = session.run_epoch(model, epoch)?;
+        match end {
+            EpochEnd::Capped => break,
+            EpochEnd::Complete => session.end_epoch(&model, epoch)?,
+        }
+    }
+    let mut summary = session.summary;
+    summary.global_step = session.progress.global_step;
+    summary.best_accuracy =
+        (session.progress.best_accuracy >= 0.0).then_some(session.progress.best_accuracy);
     if !opts.quiet {
-        println!("run directory: {}", dir.display());
+        println!("run directory: {}", opts.out_dir.display());
     }
     Ok(summary)
 }
