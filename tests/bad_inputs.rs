@@ -15,7 +15,7 @@ use train::run::{RunOptions, run};
 fn smoke() -> TrainConfig {
     let path = r2grasp_tests::workspace_root().join("configs/ci-smoke.toml");
     TrainConfig::default()
-        .overlay_toml(&std::fs::read_to_string(&path).unwrap(), "ci-smoke.toml")
+        .overlay_file(&path)
         .unwrap()
         .set("run.max_steps=1")
         .unwrap()

@@ -282,6 +282,14 @@ pub enum ConfigError {
     /// A value is outside what the run can use.
     #[error("config: {0}")]
     Invalid(String),
+    /// The config file cannot be read.
+    #[error("reading {}: {message}", path.display())]
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The operating system's message.
+        message: String,
+    },
 }
 
 fn type_name(v: &Value) -> &'static str {
@@ -392,6 +400,16 @@ impl TrainConfig {
         let mut tree = self.tree();
         merge(&mut tree, &overlay, "", source)?;
         Self::from_tree(tree)
+    }
+
+    /// Applies a TOML file as an overlay (see [`TrainConfig::overlay_toml`]); errors name
+    /// the file.
+    pub fn overlay_file(&self, path: &std::path::Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        self.overlay_toml(&text, &path.display().to_string())
     }
 
     /// Applies one `key=value` assignment (`value` is TOML; a bare word is a string).

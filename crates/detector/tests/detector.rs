@@ -12,12 +12,8 @@ use r2cnn_model::input::images_to_tensor;
 
 /// The CI smoke network (ResNet-18 C4, 256 px input, a 320 px centre crop).
 fn smoke() -> TrainConfig {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/ci-smoke.toml"),
-    )
-    .unwrap();
     TrainConfig::default()
-        .overlay_toml(&text, "ci-smoke.toml")
+        .overlay_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/ci-smoke.toml"))
         .unwrap()
         // Score threshold aside, a random network proposes many grasps: keep them all.
         .set("model.inclined_nms=false")

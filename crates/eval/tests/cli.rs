@@ -23,9 +23,8 @@ fn eval(args: &[&str]) -> (bool, String, String) {
 
 /// A one-step run of the CI smoke network (object-wise fold 2).
 fn tiny_run(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(root().join("configs/ci-smoke.toml")).unwrap();
     let cfg = detector::config::TrainConfig::default()
-        .overlay_toml(&text, "ci-smoke")
+        .overlay_file(&root().join("configs/ci-smoke.toml"))
         .unwrap()
         .set("run.max_steps=1")
         .unwrap()

@@ -34,14 +34,9 @@ impl ConfigArgs {
     /// `--dataset`, then the caller's own flags (`flags`), then the `--set` overlays, checked
     /// with [`TrainConfig::validate`].
     pub fn resolve(&self, flags: impl FnOnce(&mut TrainConfig)) -> anyhow::Result<TrainConfig> {
-        use anyhow::Context;
         let mut cfg = TrainConfig::default();
         match &self.config {
-            Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("reading {}", p.display()))?;
-                cfg = cfg.overlay_toml(&text, &p.display().to_string())?;
-            }
+            Some(p) => cfg = cfg.overlay_file(p)?,
             None if self.dataset.is_none() => {
                 cfg = cfg.overlay_toml(CPU_SMALL, "configs/cpu-small.toml")?;
             }

@@ -11,12 +11,8 @@ use detector::network::{checkpoint_weights, init_model, load_model_bytes};
 use train::run::{RunOptions, run};
 
 fn smoke() -> TrainConfig {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/ci-smoke.toml"),
-    )
-    .unwrap();
     TrainConfig::default()
-        .overlay_toml(&text, "ci-smoke.toml")
+        .overlay_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/ci-smoke.toml"))
         .unwrap()
 }
 
