@@ -8,20 +8,23 @@
 //!
 //! - [`backbone`]: ResNet-18/34/50/101 up to `layer3` (C4), frozen BN, torchvision weights;
 //! - [`anchors`], [`box_coder`], [`matcher`], [`sampler`]: torchvision's detection utilities;
-//! - [`rpn`]: head, proposal selection, anchor targets;
+//! - [`rpn`]: head, anchor targets, L_RPN, proposal selection;
 //! - [`conv`]: which path each convolution takes — the flex ops, or one matrix product over
 //!   im2col columns (other backends), or Burn's `conv2d`;
 //! - [`ops`]: flex backend ops — shifted-tap convolutions with fused output passes, ReLU,
 //!   RoIAlign, max pool — with leaner backward passes;
-//! - [`roi_align`], [`roi_heads`]: multi-pooled triple-task head and its targets;
+//! - [`roi_align`], [`roi_heads`]: multi-pooled triple-task head, its targets, L_GCD,
+//!   decoding and inclined NMS;
+//! - [`host`]: the stages' host/device crossings (read-backs, index and target uploads);
 //! - [`loss`]: loss functions and the named [`Losses`];
-//! - [`model`]: [`R2cnn`] with `forward_train` and `forward_infer`.
+//! - [`model`]: [`R2cnn`], whose `forward_train` and `forward_infer` compose the stages.
 
 pub mod anchors;
 pub mod backbone;
 pub mod backend;
 pub mod box_coder;
 pub mod conv;
+pub mod host;
 pub mod input;
 pub mod loss;
 pub mod matcher;

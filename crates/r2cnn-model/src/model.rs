@@ -2,19 +2,20 @@
 //! `L_RPN + L_GCD` and decoded with inclined NMS.
 
 use burn::prelude::*;
-use burn::tensor::TensorData;
 use burn::tensor::activation::softmax;
 use grasp_geom::rng::SplitMix64;
-use grasp_geom::{AxisBox, GraspRect, ScoredGrasp, rotated_nms};
+use grasp_geom::{AxisBox, GraspRect};
 
 use crate::anchors::AnchorConfig;
 use crate::backbone::{ResNetC4, ResNetC4Config};
-use crate::box_coder::{AxisBoxCoder, RotatedBoxCoder};
-use crate::loss::{
-    Losses, angle_residual, binary_cross_entropy_with_logits, cross_entropy_one_hot, smooth_l1,
+use crate::box_coder::RotatedBoxCoder;
+use crate::host::to_host;
+use crate::loss::Losses;
+pub use crate::roi_heads::Grasp;
+use crate::roi_heads::{
+    RoiBatchTargets, RoiHeads, RoiHeadsConfig, decode_detections, gcd_loss, roi_targets,
 };
-use crate::roi_heads::{RoiHeads, RoiHeadsConfig, roi_targets};
-use crate::rpn::{RpnConfig, RpnHead, rpn_targets, select_proposals};
+use crate::rpn::{RpnBatchTargets, RpnConfig, RpnHead, rpn_loss, rpn_targets, select_proposals};
 
 /// Everything that defines the network; defaults are the paper's.
 #[derive(Config, Debug)]
@@ -43,17 +44,6 @@ pub struct R2cnnConfig {
     /// Inclined NMS on the final rectangles (the paper's; off for the Table 1 ablation).
     #[config(default = true)]
     pub inclined_nms: bool,
-}
-
-/// One detected grasp, in the pixels of the network input.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Grasp {
-    /// The inclined grasp rectangle.
-    pub rect: GraspRect,
-    /// The axis-aligned box the head regressed alongside.
-    pub hbox: AxisBox,
-    /// Grasp probability.
-    pub score: f64,
 }
 
 /// Wall time of each inference stage, seconds ([`R2cnn::forward_infer_timed`]).
@@ -100,27 +90,6 @@ impl R2cnnConfig {
     }
 }
 
-/// A float tensor's values on the host, row-major.
-fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.detach()
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec()
-        .expect("float data")
-}
-
-fn int_tensor(v: &[usize], device: &Device) -> Tensor<1, Int> {
-    Tensor::from_data(
-        TensorData::new(v.iter().map(|&i| i as i64).collect::<Vec<_>>(), [v.len()]),
-        device,
-    )
-}
-
-fn float2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
-    let rows = v.len() / cols;
-    Tensor::from_data(TensorData::new(v, [rows, cols]), device)
-}
-
 impl R2cnn {
     /// Draws every parameter now, in module order. Burn initialises parameters lazily, at
     /// first use, from the device's (process-wide) RNG; materialising right after seeding
@@ -151,34 +120,26 @@ impl R2cnn {
     ) -> Losses {
         let [n, _, img_h, img_w] = images.dims();
         assert_eq!(n, targets.len(), "one target list per image");
-        let device = images.device();
         let cfg = &self.config;
         let features = self.backbone.forward(images);
         let rpn = self.rpn_head.forward(features.clone());
         let anchors = cfg.anchors.grid(rpn.height, rpn.width);
         let k = anchors.len();
-        let obj = host(rpn.objectness.clone());
-        let del = host(rpn.deltas.clone());
+        let objectness = to_host(rpn.objectness.clone());
+        let deltas = to_host(rpn.deltas.clone());
         let rotated = RotatedBoxCoder::default();
 
-        let (mut rpn_idx, mut rpn_lab, mut rpn_pos, mut rpn_tgt) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let mut roi_boxes = Vec::with_capacity(n);
-        let (mut labels, mut fg_rows, mut hbox_t, mut rbox_t) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // Image by image, the RPN's targets then the RoI head's (one RNG stream, in this
+        // order), the proposals between them.
+        let mut rpn_t = RpnBatchTargets::default();
+        let mut roi_t = RoiBatchTargets::default();
         for (i, gts) in targets.iter().enumerate() {
             let gt_boxes: Vec<AxisBox> = gts.iter().map(GraspRect::bounding_box).collect();
-            let t = rpn_targets(&anchors, &gt_boxes, &cfg.rpn, rng);
-            rpn_idx.extend(t.indices.iter().map(|&a| i * k + a));
-            rpn_lab.extend(t.labels.iter().copied());
-            for (j, d) in t.regression {
-                rpn_pos.push(i * k + t.indices[j]);
-                rpn_tgt.extend(d.map(|v| v as f32));
-            }
+            rpn_t.push(i, k, &rpn_targets(&anchors, &gt_boxes, &cfg.rpn, rng));
             let proposals: Vec<AxisBox> = select_proposals(
                 &anchors,
-                &obj[i * k..(i + 1) * k],
-                &del[i * k * 4..(i + 1) * k * 4],
+                &objectness[i * k..(i + 1) * k],
+                &deltas[i * k * 4..(i + 1) * k * 4],
                 (img_w, img_h),
                 &cfg.rpn,
                 true,
@@ -186,76 +147,23 @@ impl R2cnn {
             .into_iter()
             .map(|(b, _)| b)
             .collect();
-            let rt = roi_targets(&proposals, gts, &cfg.roi_heads, &rotated, rng);
-            let row0 = labels.len();
-            for (j, &l) in rt.labels.iter().enumerate() {
-                if l == 1 {
-                    fg_rows.push(row0 + j);
-                }
-            }
-            labels.extend(rt.labels.iter().copied());
-            hbox_t.extend(rt.hbox.iter().flat_map(|d| d.map(|v| v as f32)));
-            rbox_t.extend(rt.rbox.iter().flat_map(|d| d.map(|v| v as f32)));
-            roi_boxes.push(rt.boxes);
+            roi_t.push(roi_targets(&proposals, gts, &cfg.roi_heads, &rotated, rng));
         }
-
-        // L_RPN: log loss over the sampled anchors, smooth-L1 over the positives.
-        let sampled = rpn_idx.len().max(1) as f64;
-        let logits = rpn
-            .objectness
-            .reshape([n * k])
-            .select(0, int_tensor(&rpn_idx, &device));
-        let lab = Tensor::<1>::from_data(TensorData::new(rpn_lab, [rpn_idx.len()]), &device);
-        let rpn_cls = binary_cross_entropy_with_logits(logits, lab)
-            .mean()
-            .reshape([1]);
-        let rpn_reg = if rpn_pos.is_empty() {
-            Tensor::zeros([1], &device)
-        } else {
-            let pred = rpn
-                .deltas
-                .reshape([n * k, 4])
-                .select(0, int_tensor(&rpn_pos, &device));
-            let diff = pred - float2(rpn_tgt, 4, &device);
-            smooth_l1(diff, cfg.rpn.smooth_l1_beta).sum().reshape([1])
-                * (cfg.lambda_rpn_reg / sampled)
-        };
-
-        // L_GCD: grasp log loss over sampled proposals, box losses over the grasp ones.
-        let out = self.roi_heads.forward(features, &roi_boxes);
-        let r = labels.len();
-        let one_hot: Vec<f32> = labels
-            .iter()
-            .flat_map(|&l| if l == 1 { [0.0, 1.0] } else { [1.0, 0.0] })
-            .collect();
-        let cls = cross_entropy_one_hot(out.class_logits, float2(one_hot, 2, &device))
-            .mean()
-            .reshape([1]);
-        let (hbox, rbox) = if fg_rows.is_empty() {
-            (Tensor::zeros([1], &device), Tensor::zeros([1], &device))
-        } else {
-            let rows = int_tensor(&fg_rows, &device);
-            let beta = cfg.roi_heads.smooth_l1_beta;
-            let h = out.hbox.select(0, rows.clone()) - float2(hbox_t, 4, &device);
-            let hbox = smooth_l1(h, beta).sum().reshape([1]) * (cfg.lambda_hbox / r as f64);
-            let pred = out.rbox.select(0, rows);
-            let target = float2(rbox_t, 5, &device);
-            let nf = fg_rows.len();
-            let xywh = pred.clone().slice([0..nf, 0..4]) - target.clone().slice([0..nf, 0..4]);
-            let theta = angle_residual(
-                pred.slice([0..nf, 4..5]).reshape([nf]),
-                target.slice([0..nf, 4..5]).reshape([nf]),
-                rotated.weights[4],
-            );
-            let rsum = smooth_l1(xywh, beta).sum() + smooth_l1(theta, beta).sum();
-            (hbox, rsum.reshape([1]) * (cfg.lambda_rbox / r as f64))
-        };
+        let (rpn_cls, rpn_reg) = rpn_loss(rpn, &rpn_t, &cfg.rpn, cfg.lambda_rpn_reg);
+        let out = self.roi_heads.forward(features, &roi_t.boxes);
+        let gcd = gcd_loss(
+            out,
+            &roi_t,
+            &cfg.roi_heads,
+            (cfg.lambda_hbox, cfg.lambda_rbox),
+            &rotated,
+        );
         Losses {
             rpn_cls,
             rpn_reg,
-            cls,
-            hbox,
-            rbox,
+            cls: gcd.cls,
+            hbox: gcd.hbox,
+            rbox: gcd.rbox,
         }
     }
 
@@ -285,8 +193,8 @@ impl R2cnn {
         let features = self.backbone.forward(image);
         lap(&mut times.backbone);
         let rpn = self.rpn_head.forward(features.clone());
-        let objectness = host(rpn.objectness);
-        let deltas = host(rpn.deltas);
+        let objectness = to_host(rpn.objectness);
+        let deltas = to_host(rpn.deltas);
         lap(&mut times.rpn_head);
         let anchors = cfg.anchors.grid(rpn.height, rpn.width);
         let proposals: Vec<AxisBox> = select_proposals(
@@ -307,52 +215,17 @@ impl R2cnn {
         let out = self
             .roi_heads
             .forward(features, std::slice::from_ref(&proposals));
-        let scores = host(softmax(out.class_logits, 1));
-        let hbox = host(out.hbox);
-        let rbox = host(out.rbox);
+        let scores = to_host(softmax(out.class_logits, 1));
+        let hbox = to_host(out.hbox);
+        let rbox = to_host(out.rbox);
         lap(&mut times.roi_heads);
-        let rotated = RotatedBoxCoder::default();
-        let mut grasps: Vec<Grasp> = Vec::new();
-        for (i, p) in proposals.iter().enumerate() {
-            let score = f64::from(scores[2 * i + 1]);
-            if score.is_nan() || score <= cfg.roi_heads.score_thresh {
-                continue;
-            }
-            let d5 = [0, 1, 2, 3, 4].map(|j| f64::from(rbox[5 * i + j]));
-            let d4 = [0, 1, 2, 3].map(|j| f64::from(hbox[4 * i + j]));
-            let rect = rotated.decode(p, d5);
-            if rect.cx.is_finite()
-                && rect.cy.is_finite()
-                && rect.w.is_finite()
-                && rect.h.is_finite()
-            {
-                grasps.push(Grasp {
-                    rect,
-                    hbox: AxisBoxCoder::ROI
-                        .decode(p, d4)
-                        .clipped(img_w as f64, img_h as f64),
-                    score,
-                });
-            }
-        }
-        let limit = cfg.roi_heads.detections_per_img;
-        let grasps = if cfg.inclined_nms {
-            let scored: Vec<ScoredGrasp> = grasps
-                .iter()
-                .map(|g| ScoredGrasp {
-                    rect: g.rect,
-                    score: g.score,
-                })
-                .collect();
-            rotated_nms(&scored, cfg.roi_heads.nms_thresh, Some(limit))
-                .into_iter()
-                .map(|i| grasps[i])
-                .collect()
-        } else {
-            grasps.sort_by(|a, b| b.score.total_cmp(&a.score));
-            grasps.truncate(limit);
-            grasps
-        };
+        let grasps = decode_detections(
+            &proposals,
+            (&scores, &hbox, &rbox),
+            (img_w, img_h),
+            &cfg.roi_heads,
+            cfg.inclined_nms,
+        );
         lap(&mut times.decode_nms);
         (grasps, times)
     }

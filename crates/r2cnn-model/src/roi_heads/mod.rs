@@ -8,6 +8,8 @@
 //! `reduce_channels` (default 256): fc1 then has 256 · 115 · 1024 = 30 M parameters, the same
 //! order as Faster R-CNN's VGG head.
 
+mod decode;
+mod loss;
 mod targets;
 
 use crate::ops::relu;
@@ -18,6 +20,8 @@ use grasp_geom::AxisBox;
 
 use crate::roi_align::RoiAlign;
 
+pub use decode::{Grasp, decode_detections};
+pub use loss::{GcdLoss, RoiBatchTargets, gcd_loss};
 pub use targets::{RoiTargets, roi_targets};
 
 /// RoI-head hyper-parameters (torchvision names where they exist).

@@ -7,6 +7,7 @@
 //! NMS are data-dependent. NB: burn-vision's NMS works on device tensors; at these sizes the
 //! host version is simpler and as fast on CPU.
 
+mod loss;
 mod targets;
 
 use burn::module::Param;
@@ -18,6 +19,7 @@ use grasp_geom::AxisBox;
 
 use crate::box_coder::AxisBoxCoder;
 
+pub use loss::{RpnBatchTargets, rpn_loss};
 pub use targets::{RpnTargets, rpn_targets};
 
 /// RPN hyper-parameters with torchvision's names and defaults.
