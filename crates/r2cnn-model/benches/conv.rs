@@ -1,5 +1,5 @@
-//! Burn's `conv2d` against [`r2cnn_model::conv::conv2d_columns`] (im2col by slices + one
-//! matrix product) and [`r2cnn_model::conv::gemm_conv2d`] (the op with its own backward pass)
+//! Burn's `conv2d` against [`r2cnn_model::ops::conv2d_columns`] (im2col by slices + one
+//! matrix product) and [`r2cnn_model::ops::conv::tap_conv2d`] (the op with its own backward pass)
 //! on the convolutions of ResNet-50 C4 and the RPN at 512 px, batch 1.
 //!
 //! `cargo bench -p r2cnn-model --bench conv [-- RUNS]` prints, per layer shape, the median
@@ -17,8 +17,8 @@ use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Distribution, TensorData};
 use common::{runs_arg, time};
 use grasp_geom::rng::SplitMix64;
-use r2cnn_model::conv::conv2d_columns;
-use r2cnn_model::ops::gemm_conv2d;
+use r2cnn_model::ops::conv::tap_conv2d;
+use r2cnn_model::ops::conv2d_columns;
 
 fn main() {
     let runs = runs_arg(7);
@@ -68,7 +68,7 @@ fn main() {
                     1 => {
                         conv2d_columns(x.clone(), w.clone(), Some(b.clone()), [stride; 2], [pad; 2])
                     }
-                    _ => gemm_conv2d(x.clone(), w.clone(), b.clone(), options),
+                    _ => tap_conv2d(x.clone(), w.clone(), b.clone(), options),
                 };
                 if train {
                     let g = y.sum().backward();

@@ -64,7 +64,7 @@ fn main() {
     let stem = |x: Tensor<4>| {
         let x = b
             .bn1
-            .forward_after_then(&b.conv1, x, r2cnn_model::conv::Then::Relu);
+            .forward_after_then(&b.conv1, x, r2cnn_model::ops::Then::Relu);
         r2cnn_model::ops::max_pool2d(x, [3, 3], [2, 2], [1, 1])
     };
     let blocks = |blocks: &[r2cnn_model::backbone::Block], mut x: Tensor<4>| {

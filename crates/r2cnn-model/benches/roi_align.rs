@@ -20,7 +20,7 @@ use burn::tensor::TensorData;
 use common::{runs_arg, time};
 use grasp_geom::AxisBox;
 use grasp_geom::rng::SplitMix64;
-use r2cnn_model::roi_align::RoiAlign;
+use r2cnn_model::ops::RoiAlign;
 
 const SHAPES: [[usize; 2]; 3] = [[7, 7], [3, 11], [11, 3]];
 

@@ -9,11 +9,13 @@
 //! - [`backbone`]: ResNet-18/34/50/101 up to `layer3` (C4), frozen BN, torchvision weights;
 //! - [`anchors`], [`box_coder`], [`matcher`], [`sampler`]: torchvision's detection utilities;
 //! - [`rpn`]: head, anchor targets, L_RPN, proposal selection;
-//! - [`conv`]: which path each convolution takes — the flex ops, or one matrix product over
-//!   im2col columns (other backends), or Burn's `conv2d`;
-//! - [`ops`]: flex backend ops — shifted-tap convolutions with fused output passes, ReLU,
-//!   RoIAlign, max pool — with leaner backward passes;
-//! - [`roi_align`], [`roi_heads`]: multi-pooled triple-task head, its targets, L_GCD,
+//! - [`ops`]: the compute seam — one function per operation (convolution with what follows
+//!   it, ReLU, max pool, RoIAlign, the SGD arithmetic), each deciding which kernel
+//!   serves the tensor's backend: the flex kernels with their lean backward passes, or the
+//!   generic Burn paths beside them;
+//! - [`conv`]: the network's `Conv2d` layers through [`ops::conv2d`];
+//! - [`optim`]: the element-wise optimiser arithmetic train's SGD step uses;
+//! - [`roi_heads`]: multi-pooled triple-task head (RoIAlign from [`ops`]), its targets, L_GCD,
 //!   decoding and inclined NMS;
 //! - [`host`]: the stages' host/device crossings (read-backs, index and target uploads);
 //! - [`loss`]: loss functions and the named [`Losses`];
@@ -30,7 +32,7 @@ pub mod loss;
 pub mod matcher;
 pub mod model;
 pub mod ops;
-pub mod roi_align;
+pub mod optim;
 pub mod roi_heads;
 pub mod rpn;
 pub mod sampler;

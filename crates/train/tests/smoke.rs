@@ -255,7 +255,7 @@ fn group_norm_parameters_train_and_survive_a_reload() {
     )
     .unwrap();
     let bn = &m.backbone.layer3[0].bn1;
-    assert_eq!(bn.groups, 8);
+    assert_eq!(bn.kind, r2cnn_model::backbone::NormKind::Group(8));
     assert!(bn.weight.is_require_grad() && bn.bias.is_require_grad());
     assert!(!bn.running_mean.is_require_grad());
     // The trained scale moved away from its initial 1.

@@ -5,15 +5,15 @@
 //! `layer1.0.conv2`, …) so ImageNet checkpoints load by path; only `downsample.0`/`.1`
 //! become `downsample.conv`/`.bn` (see [`weights`]).
 
-mod frozen_bn;
+mod norm;
 pub mod weights;
 
-use crate::conv::Then;
+use crate::ops::Then;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::prelude::*;
 
-pub use frozen_bn::FrozenBatchNorm2d;
+pub use norm::{Norm, NormKind};
 
 /// Which ResNet.
 #[derive(Config, Debug, Copy, PartialEq, Eq)]
@@ -90,11 +90,11 @@ pub struct ResNetC4Config {
     pub norm_groups: usize,
 }
 
-fn norm(channels: usize, groups: usize, device: &Device) -> FrozenBatchNorm2d {
+fn norm(channels: usize, groups: usize, device: &Device) -> Norm {
     if groups == 0 {
-        FrozenBatchNorm2d::new(channels, device)
+        Norm::frozen_batch(channels, device)
     } else {
-        FrozenBatchNorm2d::group_norm(channels, groups, device)
+        Norm::group(channels, groups, device)
     }
 }
 
@@ -104,7 +104,7 @@ pub struct Downsample {
     /// torchvision `downsample.0`.
     pub conv: Conv2d,
     /// torchvision `downsample.1`.
-    pub bn: FrozenBatchNorm2d,
+    pub bn: Norm,
 }
 
 impl Downsample {
@@ -120,15 +120,15 @@ pub struct Block {
     /// 3x3 (basic) or 1x1 (bottleneck).
     pub conv1: Conv2d,
     /// BN after conv1.
-    pub bn1: FrozenBatchNorm2d,
+    pub bn1: Norm,
     /// 3x3, carries the stride.
     pub conv2: Conv2d,
     /// BN after conv2.
-    pub bn2: FrozenBatchNorm2d,
+    pub bn2: Norm,
     /// 1x1 expansion (bottleneck only).
     pub conv3: Option<Conv2d>,
     /// BN after conv3 (bottleneck only).
-    pub bn3: Option<FrozenBatchNorm2d>,
+    pub bn3: Option<Norm>,
     /// Shortcut projection where the shape changes.
     pub downsample: Option<Downsample>,
 }
@@ -204,7 +204,7 @@ pub struct ResNetC4 {
     /// 7x7/2 stem convolution.
     pub conv1: Conv2d,
     /// Stem BN.
-    pub bn1: FrozenBatchNorm2d,
+    pub bn1: Norm,
     /// Stride 4, 64·e channels.
     pub layer1: Vec<Block>,
     /// Stride 8, 128·e channels.

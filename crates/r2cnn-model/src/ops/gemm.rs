@@ -2,7 +2,7 @@
 //! flex itself multiplies with (same version, same kernels: AVX-512 under `x86-v4`).
 //!
 //! Why not `Flex::float_matmul`: it allocates its output and overwrites it. The shifted-tap
-//! convolution ([`super::tap_conv`]) adds nine products into one cache-sized tile, reads its
+//! convolution ([`super::conv::taps`]) adds nine products into one cache-sized tile, reads its
 //! operands through strided windows of one buffer and computes weight gradients straight
 //! into a strided view of the weight's layout; `gemm::gemm` does all of that (strides of
 //! either sign, `dst = dst + lhs·rhs`), but it is an `unsafe fn` over raw pointers. This

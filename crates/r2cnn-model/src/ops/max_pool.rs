@@ -17,7 +17,11 @@ use burn::backend::ops::ModuleOps;
 use burn::backend::tensor::FloatTensor;
 use rayon::prelude::*;
 
-use super::{contiguous, dims4, f32s, from_vec};
+use burn::backend::Dispatch;
+use burn::tensor::Tensor;
+
+use super::extension::R2cnnOps;
+use super::{contiguous, dims4, f32s, from_vec, supported};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -104,9 +108,31 @@ pub(super) fn autodiff<C: CheckpointStrategy>(
     }
 }
 
+/// Max pooling with `kernel`, `stride` and symmetric `padding` (dilation 1, floor mode): on
+/// flex the loops of `max_pool` for inputs outside autodiff graphs, Burn's `max_pool2d`
+/// otherwise.
+pub fn max_pool2d(
+    x: Tensor<4>,
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    padding: [usize; 2],
+) -> Tensor<4> {
+    if !supported(&x) || x.is_tracked() {
+        let options = burn::tensor::ops::MaxPoolOptions::new(kernel)
+            .with_stride(stride)
+            .with_padding(padding);
+        return burn::tensor::module::max_pool2d(x, options);
+    }
+    Tensor::from_dispatch(<Dispatch as R2cnnOps>::max_pool2d(
+        x.into_dispatch(),
+        [kernel, stride, padding],
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use burn::tensor::{Device, Distribution};
 
     #[test]
     fn windows_at_the_border_hold_only_input_cells() {
@@ -116,5 +142,43 @@ mod tests {
         assert_eq!(span(2, 3, 2, 1, 5), (3, 5));
         // No padding, stride 1.
         assert_eq!(span(3, 2, 1, 0, 5), (3, 5));
+    }
+
+    #[test]
+    fn max_pool_matches_burns() {
+        // The stem's 3x3 / 2 with padding 1 on odd and even sizes, a 2x2 / 2 without padding
+        // and a 3x2 / 1: values against Burn's max_pool2d on random inputs (batch 2); on an
+        // autodiff device a tracked input takes Burn's op and its gradient.
+        let device = Device::flex();
+        for (shape, kernel, stride, padding) in [
+            ([2, 3, 9, 8], [3, 3], [2, 2], [1, 1]),
+            ([1, 2, 10, 11], [3, 3], [2, 2], [1, 1]),
+            ([1, 4, 6, 8], [2, 2], [2, 2], [0, 0]),
+            ([1, 1, 5, 7], [3, 2], [1, 1], [1, 0]),
+        ] {
+            let x = Tensor::<4>::random(shape, Distribution::Normal(0.0, 1.0), &device);
+            let options = burn::tensor::ops::MaxPoolOptions::new(kernel)
+                .with_stride(stride)
+                .with_padding(padding);
+            let want = burn::tensor::module::max_pool2d(x.clone(), options);
+            let got = max_pool2d(x.clone(), kernel, stride, padding);
+            got.into_data().assert_eq(&want.into_data(), true);
+        }
+        let x = Tensor::<4>::random([1, 2, 7, 7], Distribution::Normal(0.0, 1.0), &device);
+        let ad = Device::flex().autodiff();
+        let frozen = Tensor::<4>::from_data(x.to_data(), &ad);
+        let tracked = frozen.clone().require_grad();
+        let want = max_pool2d(x, [3, 3], [2, 2], [1, 1]).into_data();
+        max_pool2d(frozen, [3, 3], [2, 2], [1, 1])
+            .into_data()
+            .assert_eq(&want, true);
+        let y = max_pool2d(tracked.clone(), [3, 3], [2, 2], [1, 1]);
+        y.to_data().assert_eq(&want, true);
+        let grads = y.sum().backward();
+        let g = tracked
+            .grad(&grads)
+            .expect("a tracked input gets a gradient");
+        // Each of the 2 x 16 outputs sends 1 to its window's maximum.
+        assert_eq!(g.sum().into_scalar::<f32>(), 32.0);
     }
 }

@@ -19,7 +19,11 @@ use burn::backend::tensor::FloatTensor;
 use burn::tensor::Shape;
 use rayon::prelude::*;
 
-use super::{contiguous, f32s};
+use burn::backend::Dispatch;
+use burn::tensor::Tensor;
+
+use super::extension::R2cnnOps;
+use super::{contiguous, f32s, supported};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -27,7 +31,7 @@ type FlexTensor = FloatTensor<Flex>;
 const CHUNK: usize = 1 << 16;
 
 /// `a·y + b·x (+ c·z)` in `y`'s buffer; `x` and `z` have `y`'s shape.
-pub(super) fn scale_add(
+pub(super) fn scale_add_flex(
     y: FlexTensor,
     a: f32,
     x: &FlexTensor,
@@ -84,7 +88,7 @@ pub(super) fn autodiff<C: CheckpointStrategy>(
     b: f32,
     z: Option<(&FloatTensor<Autodiff<Flex, C>>, f32)>,
 ) -> FloatTensor<Autodiff<Flex, C>> {
-    let out = scale_add(
+    let out = scale_add_flex(
         y.into_primitive(),
         a,
         x.primitive(),
@@ -92,4 +96,88 @@ pub(super) fn autodiff<C: CheckpointStrategy>(
         z.map(|(t, c)| (t.primitive(), c)),
     );
     FloatTensor::<Autodiff<Flex, C>>::new(out)
+}
+
+/// `a·y + b·x (+ c·z)`, the element-wise step of an SGD update (see `sgd`): on flex one pass
+/// in `y`'s buffer, computed in the order of the composed operations (bit for bit their
+/// result); Burn's arithmetic elsewhere and for tensors in an autodiff graph.
+pub fn scale_add<const D: usize>(
+    y: Tensor<D>,
+    a: f64,
+    x: Tensor<D>,
+    b: f64,
+    z: Option<(Tensor<D>, f64)>,
+) -> Tensor<D> {
+    let tracked =
+        y.is_tracked() || x.is_tracked() || z.as_ref().is_some_and(|(t, _)| t.is_tracked());
+    if !supported(&y) || tracked {
+        let scaled = |t: Tensor<D>, f: f64| if f == 1.0 { t } else { t.mul_scalar(f) };
+        let sum = scaled(y, a) + scaled(x, b);
+        return match z {
+            Some((z, c)) => sum + scaled(z, c),
+            None => sum,
+        };
+    }
+    let (a, b) = (a as f32, b as f32);
+    Tensor::from_dispatch(match z {
+        None => <Dispatch as R2cnnOps>::scale_add(y.into_dispatch(), a, x.into_dispatch(), b),
+        Some((z, c)) => <Dispatch as R2cnnOps>::scale_add3(
+            y.into_dispatch(),
+            a,
+            x.into_dispatch(),
+            b,
+            z.into_dispatch(),
+            c as f32,
+        ),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::{Device, TensorData};
+
+    #[test]
+    fn scale_add_is_the_composed_arithmetic_bit_for_bit() {
+        // On flex, with and without autodiff (untracked tensors, as an optimiser's are): the
+        // composed `y·a + x·b + z·c` (the products by 1 skipped, as the SGD step does) to the
+        // bit, over more elements than one parallel chunk, with a transposed (non-contiguous)
+        // `x`, and a `y` whose buffer is shared, which must stay as it was.
+        for device in [Device::flex(), Device::flex().autodiff()] {
+            let n = 5 * ((1 << 16) + 3);
+            let t = |seed: u64| {
+                let v: Vec<f32> = (0..n)
+                    .map(|i| ((i as u64 * 2654435761 + seed) % 1000) as f32 / 37.0 - 13.0)
+                    .collect();
+                Tensor::<2>::from_data(TensorData::new(v, [n / 5, 5]), &device)
+            };
+            let (y, z) = (t(1), t(3));
+            let x = t(2).reshape([5, n / 5]).transpose();
+            let composed = |y: Tensor<2>, a: f64, x: Tensor<2>, b: f64, z: Option<f64>| {
+                let y = if a == 1.0 { y } else { y.mul_scalar(a) };
+                let x = if b == 1.0 { x } else { x.mul_scalar(b) };
+                match z {
+                    Some(c) => y + x + t(3).mul_scalar(c),
+                    None => y + x,
+                }
+            };
+            for (a, b, c) in [
+                (0.9, 1.0, Some(0.0005)),
+                (0.8, 0.7, Some(0.007)),
+                (1.0, 0.0005, None),
+                (1.0, -0.001, None),
+            ] {
+                let want = composed(y.clone(), a, x.clone(), b, c).into_data();
+                let kept = y.clone();
+                let got = scale_add(y.clone(), a, x.clone(), b, c.map(|c| (z.clone(), c)));
+                got.into_data().assert_eq(&want, true);
+                kept.into_data().assert_eq(&t(1).into_data(), true);
+            }
+            // In place when `y` owns its buffer: the result is correct all the same.
+            let want = composed(t(1), 0.5, t(2), 2.0, None).into_data();
+            scale_add(t(1), 0.5, t(2), 2.0, None)
+                .into_data()
+                .assert_eq(&want, true);
+        }
+    }
 }

@@ -18,7 +18,7 @@ use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use grasp_geom::AxisBox;
 
-use crate::roi_align::RoiAlign;
+use crate::ops::RoiAlign;
 
 pub use decode::{Grasp, decode_detections};
 pub use loss::{GcdLoss, RoiBatchTargets, gcd_loss};

@@ -19,14 +19,15 @@
 //! an NHWC copy) was no faster. Here the extended output is computed in tiles of whole rows,
 //! small enough to stay in cache while all taps add into them, one tile per rayon task
 //! (single-threaded products); each tile is written out with the bias — and, outside
-//! autodiff graphs, the ReLU and the residual sum that follow ([`Epilogue`]) — in one pass.
+//! autodiff graphs, the ReLU and the residual sum that follow ([`Then`]: `max(·, 0)` keeps NaN; the residual `[N, O, H', W']` contiguous) — in one pass.
 
 use std::borrow::Cow;
 
 use rayon::prelude::*;
 
-use super::gemm::{Threads, View, matmul};
-use super::gemm_conv::Geometry;
+use super::Then;
+use super::geometry::Geometry;
+use crate::ops::gemm::{Threads, View, matmul};
 
 /// Where each kernel tap's input lies in the phase planes of one image.
 #[derive(Debug, Clone, Copy)]
@@ -194,17 +195,6 @@ struct Tile<'a> {
     outs: Vec<&'a mut [f32]>,
 }
 
-/// What the output pass applies to `conv2d(x, weight) + bias`.
-#[derive(Debug, Clone, Copy)]
-pub(super) enum Epilogue<'a> {
-    /// Nothing more.
-    None,
-    /// `max(·, 0)` (NaN stays NaN).
-    Relu,
-    /// `max(· + residual, 0)`, `residual: [N, O, H', W']` contiguous.
-    AddRelu(&'a [f32]),
-}
-
 /// `conv2d(x, weight)·scale + bias` (per output channel) for `n` images `x: [N, C, H, W]`,
 /// `weight: [O, C, KH, KW]`, `scale` and `bias: [O]`, all contiguous, then `then`. Returns
 /// `[N, O, H', W']`. (A frozen batch norm's scale applied here costs nothing; folded into the
@@ -216,13 +206,13 @@ pub(super) fn forward(
     scale: &[f32],
     bias: &[f32],
     g: &Geometry,
-    then: Epilogue,
+    then: Then<&[f32]>,
 ) -> Vec<f32> {
     let p = Planes::new(g);
     let taps = g.kh * g.kw;
     let o = bias.len();
-    assert_eq!(weight.len(), o * g.c * taps, "tap_conv: weight size");
-    assert_eq!(scale.len(), o, "tap_conv: scale size");
+    assert_eq!(weight.len(), o * g.c * taps, "conv taps: weight size");
+    assert_eq!(scale.len(), o, "conv taps: scale size");
     let chw = g.c * g.h * g.w;
     let planes: Vec<Cow<[f32]>> = (0..n).map(|i| p.fill(&x[i * chw..][..chw])).collect();
     let positions = g.ho * g.wo;
@@ -247,8 +237,8 @@ pub(super) fn forward(
             }
         }
     }
-    if let Epilogue::AddRelu(r) = then {
-        assert_eq!(r.len(), y.len(), "tap_conv: residual size");
+    if let Then::AddRelu(r) = then {
+        assert_eq!(r.len(), y.len(), "conv taps: residual size");
     }
     if positions > 0 {
         for (index, channel) in y.chunks_mut(positions).enumerate() {
@@ -300,17 +290,17 @@ pub(super) fn forward(
                     let src = &acc[acc_row * len + r * p.wq..][..g.wo];
                     let dst = &mut out[r * g.wo..][..g.wo];
                     match then {
-                        Epilogue::None => {
+                        Then::Nothing => {
                             for (d, s) in dst.iter_mut().zip(src) {
                                 *d = s * a + b;
                             }
                         }
-                        Epilogue::Relu => {
+                        Then::Relu => {
                             for (d, s) in dst.iter_mut().zip(src) {
                                 *d = rectify(s * a + b);
                             }
                         }
-                        Epilogue::AddRelu(residual) => {
+                        Then::AddRelu(residual) => {
                             let at = (tile.image * o + oc) * positions + (tile.r0 + r) * g.wo;
                             let res = &residual[at..][..g.wo];
                             for ((d, s), r) in dst.iter_mut().zip(src).zip(res) {
@@ -607,7 +597,7 @@ mod tests {
             let want = naive(&x, n, &wt, &b, &g);
             let ones = vec![1.0f32; o];
             assert_eq!(
-                forward(&x, n, &wt, &ones, &b, &g, Epilogue::None),
+                forward(&x, n, &wt, &ones, &b, &g, Then::Nothing),
                 want,
                 "{case}"
             );
@@ -620,13 +610,13 @@ mod tests {
                 .map(|(i, v)| v * scale[(i / (g.ho * g.wo)) % o] + b[(i / (g.ho * g.wo)) % o])
                 .collect();
             assert_eq!(
-                forward(&x, n, &wt, &scale, &b, &g, Epilogue::None),
+                forward(&x, n, &wt, &scale, &b, &g, Then::Nothing),
                 scaled,
                 "{case}"
             );
             let rectified: Vec<f32> = want.iter().map(|v| v.max(0.0)).collect();
             assert_eq!(
-                forward(&x, n, &wt, &ones, &b, &g, Epilogue::Relu),
+                forward(&x, n, &wt, &ones, &b, &g, Then::Relu),
                 rectified,
                 "{case}"
             );
@@ -636,7 +626,7 @@ mod tests {
                 .zip(&residual)
                 .map(|(v, r)| (v + r).max(0.0))
                 .collect();
-            let got = forward(&x, n, &wt, &ones, &b, &g, Epilogue::AddRelu(&residual));
+            let got = forward(&x, n, &wt, &ones, &b, &g, Then::AddRelu(&residual));
             assert_eq!(got, summed, "{case}");
         }
     }
@@ -651,7 +641,7 @@ mod tests {
             let Case { g, x, wt, case } = Case::new(geometry);
             let zero = vec![0.0f32; o];
             let ones = vec![1.0f32; o];
-            let y = forward(&x, n, &wt, &ones, &zero, &g, Epilogue::None);
+            let y = forward(&x, n, &wt, &ones, &zero, &g, Then::Nothing);
             let dy: Vec<f32> = (0..y.len()).map(|v| ((v * 3) % 5) as f32 - 2.0).collect();
             let (dx, dw) = backward(&x, n, &wt, &dy, &g, true, true);
             let (dx, dw) = (dx.unwrap(), dw.unwrap());
@@ -666,7 +656,7 @@ mod tests {
             for cell in 0..h * w {
                 let mut xp = x.clone();
                 xp[cell] += 1.0;
-                let yp = forward(&xp, n, &wt, &ones, &zero, &g, Epilogue::None);
+                let yp = forward(&xp, n, &wt, &ones, &zero, &g, Then::Nothing);
                 let moved = dot(&yp, &dy) - dot(&y, &dy);
                 assert_eq!(moved, dx[cell] as f64, "{case}: dx[{cell}]");
             }
@@ -680,15 +670,7 @@ mod tests {
     fn relu_keeps_nan() {
         let options = ConvOptions::new([1, 1], [0, 0], [1, 1], 1);
         let g = Geometry::new([1, 1, 1, 2], [1, 1, 1, 1], &options);
-        let y = forward(
-            &[f32::NAN, -1.0],
-            1,
-            &[1.0],
-            &[1.0],
-            &[0.0],
-            &g,
-            Epilogue::Relu,
-        );
+        let y = forward(&[f32::NAN, -1.0], 1, &[1.0], &[1.0], &[0.0], &g, Then::Relu);
         assert!(y[0].is_nan());
         assert_eq!(y[1], 0.0);
     }
@@ -712,7 +694,7 @@ mod tests {
         let w: Vec<f32> = (0..600 * 520).map(|v| ((v * 5) % 7) as f32 - 3.0).collect();
         let b: Vec<f32> = (0..600).map(|v| (v % 3) as f32).collect();
         assert_eq!(
-            forward(&x, 1, &w, &vec![1.0; 600], &b, &odd, Epilogue::None),
+            forward(&x, 1, &w, &vec![1.0; 600], &b, &odd, Then::Nothing),
             naive(&x, 1, &w, &b, &odd)
         );
     }

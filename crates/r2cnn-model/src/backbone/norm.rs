@@ -1,24 +1,28 @@
 use burn::module::Param;
 use burn::nn::conv::Conv2d;
 
-use crate::conv::Then;
+use crate::ops::Then;
 use burn::prelude::*;
 
-/// Batch normalisation with fixed statistics and affine parameters, as torchvision's
-/// `FrozenBatchNorm2d` (detection models train with 1–2 images per batch, far too few for
-/// batch statistics).
-///
-/// `y = (x − running_mean) / sqrt(running_var + eps) · weight + bias`, per channel. Field
-/// names are torchvision's, so checkpoints load without renaming. None of the four tensors
-/// receives a gradient.
-///
-/// With `groups > 0` ([`FrozenBatchNorm2d::group_norm`]) the layer is a group normalisation
-/// instead (Wu & He 2018): statistics per image over groups of channels, trainable `weight`
-/// and `bias`, the running statistics unused. That is for training from random weights,
-/// where identity "frozen" statistics normalise nothing; pretrained ImageNet weights use the
-/// frozen form.
+/// Which normalisation a backbone layer applies ([`Norm::kind`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NormKind {
+    /// torchvision's `FrozenBatchNorm2d`: batch normalisation with fixed statistics and affine
+    /// parameters (detection models train with 1–2 images per batch, far too few for batch
+    /// statistics), `y = (x − running_mean) / sqrt(running_var + eps) · weight + bias` per
+    /// channel; none of the four tensors receives a gradient. For pretrained ImageNet weights.
+    FrozenBatch,
+    /// Group normalisation (Wu & He 2018) with this many groups: statistics per image over
+    /// groups of channels, trainable `weight` and `bias`, the running statistics unused. For
+    /// training from random weights, where identity "frozen" statistics normalise nothing.
+    Group(usize),
+}
+
+/// The normalisation after each backbone convolution: frozen batch norm or trained group
+/// norm, as [`Norm::kind`] says. Field names are torchvision's `FrozenBatchNorm2d`'s, so
+/// checkpoints load without renaming; both kinds hold the same four tensors.
 #[derive(Module, Debug)]
-pub struct FrozenBatchNorm2d {
+pub struct Norm {
     /// Per-channel scale γ.
     pub weight: Param<Tensor<1>>,
     /// Per-channel shift β.
@@ -29,36 +33,37 @@ pub struct FrozenBatchNorm2d {
     pub running_var: Param<Tensor<1>>,
     /// Added to the variance (torchvision: 1e-5).
     pub epsilon: f64,
-    /// 0: frozen batch norm; otherwise the number of group-norm groups.
-    pub groups: usize,
+    /// Frozen batch norm or group norm.
+    #[module(skip)]
+    pub kind: NormKind,
 }
 
-impl FrozenBatchNorm2d {
-    /// An identity-initialised layer over `channels` channels (weight 1, bias 0, mean 0,
-    /// variance 1), to be overwritten by a checkpoint.
-    pub fn new(channels: usize, device: &Device) -> Self {
+impl Norm {
+    /// An identity-initialised frozen batch norm over `channels` channels (weight 1, bias 0,
+    /// mean 0, variance 1), to be overwritten by a checkpoint.
+    pub fn frozen_batch(channels: usize, device: &Device) -> Self {
         let frozen = |t: Tensor<1>| Param::from_tensor(t).set_require_grad(false);
-        FrozenBatchNorm2d {
+        Norm {
             weight: frozen(Tensor::ones([channels], device)),
             bias: frozen(Tensor::zeros([channels], device)),
             running_mean: frozen(Tensor::zeros([channels], device)),
             running_var: frozen(Tensor::ones([channels], device)),
             epsilon: 1e-5,
-            groups: 0,
+            kind: NormKind::FrozenBatch,
         }
     }
 
     /// A group normalisation over `channels` in `groups` groups (clamped to a divisor of
     /// `channels`), weight 1 and bias 0, both trainable.
-    pub fn group_norm(channels: usize, groups: usize, device: &Device) -> Self {
+    pub fn group(channels: usize, groups: usize, device: &Device) -> Self {
         let mut g = groups.clamp(1, channels);
         while channels % g != 0 {
             g -= 1;
         }
-        let mut layer = Self::new(channels, device);
+        let mut layer = Self::frozen_batch(channels, device);
         layer.weight = Param::from_tensor(Tensor::ones([channels], device));
         layer.bias = Param::from_tensor(Tensor::zeros([channels], device));
-        layer.groups = g;
+        layer.kind = NormKind::Group(g);
         layer
     }
 
@@ -70,7 +75,7 @@ impl FrozenBatchNorm2d {
         (scale, shift)
     }
 
-    /// `self.forward(conv.forward(x))`, with the frozen batch norm folded into the
+    /// `self.forward(conv.forward(x))`, with a frozen batch norm folded into the
     /// convolution: `conv(x; w)·scale + (b·scale + shift)`, through
     /// [`crate::conv::forward_then`] — outside autodiff graphs on flex the scale is applied in
     /// the convolution's output pass; in a tracked graph it multiplies the (small) weights, one
@@ -84,17 +89,17 @@ impl FrozenBatchNorm2d {
         self.forward_after_then(conv, x, Then::Nothing)
     }
 
-    /// `then` applied to [`FrozenBatchNorm2d::forward_after`]: through
+    /// `then` applied to [`Norm::forward_after`]: through
     /// [`crate::conv::forward_then`], which fuses the ReLU and the residual sum into the
     /// convolution outside autodiff graphs on flex.
-    pub fn forward_after_then(&self, conv: &Conv2d, x: Tensor<4>, then: Then) -> Tensor<4> {
-        if self.groups > 0 {
-            let y = self.forward(crate::conv::forward(conv, x));
-            return match then {
-                Then::Nothing => y,
-                Then::Relu => crate::ops::relu(y),
-                Then::AddRelu(r) => crate::ops::relu(y + r),
-            };
+    pub fn forward_after_then(
+        &self,
+        conv: &Conv2d,
+        x: Tensor<4>,
+        then: Then<Tensor<4>>,
+    ) -> Tensor<4> {
+        if let NormKind::Group(_) = self.kind {
+            return then.apply(self.forward(crate::conv::forward(conv, x)));
         }
         let (scale, shift) = self.scale_shift();
         let weight = conv.weight.val();
@@ -108,9 +113,8 @@ impl FrozenBatchNorm2d {
     /// # Shapes
     /// `[N, C, H, W] → [N, C, H, W]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        if self.groups > 0 {
+        if let NormKind::Group(g) = self.kind {
             let [n, c, h, w] = x.dims();
-            let g = self.groups;
             let x = x.reshape([n, g, (c / g) * h * w]);
             let mean = x.clone().mean_dim(2);
             let centred = x - mean;
@@ -148,7 +152,7 @@ mod tests {
                 .with_stride([2, 2])
                 .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
                 .init(&device);
-            let mut bn = FrozenBatchNorm2d::new(4, &device);
+            let mut bn = Norm::frozen_batch(4, &device);
             let t1 = |v: Vec<f32>| {
                 Param::from_tensor(Tensor::from_data(TensorData::new(v, [4]), &device))
             };
@@ -189,8 +193,8 @@ mod tests {
             .map(|i| (i * i % 7) as f32 + i as f32)
             .collect();
         let x = Tensor::<4>::from_data(TensorData::new(v, [2, 4, 3, 1]), &device);
-        let gn = FrozenBatchNorm2d::group_norm(4, 2, &device);
-        assert_eq!(gn.groups, 2);
+        let gn = Norm::group(4, 2, &device);
+        assert_eq!(gn.kind, NormKind::Group(2));
         let y = gn.forward(x).reshape([2, 2, 6]);
         let mean = y
             .clone()
@@ -208,6 +212,6 @@ mod tests {
             assert!(m.abs() < 1e-5 && (v - 1.0).abs() < 1e-3, "mean {m} var {v}");
         }
         // Groups clamp to a divisor of the channel count.
-        assert_eq!(FrozenBatchNorm2d::group_norm(6, 4, &device).groups, 3);
+        assert_eq!(Norm::group(6, 4, &device).kind, NormKind::Group(3));
     }
 }

@@ -1,5 +1,5 @@
 //! The convolution op on flex (f32), forward and backward as shifted-tap matrix products
-//! over the input's phase planes ([`super::tap_conv`]: no im2col columns), the stem's
+//! over the input's phase planes ([`super::taps`]: no im2col columns), the stem's
 //! 3-channel input through Burn's `conv2d` forward. Backward, image by image: weight gradient
 //! `Σ_n dY_n · X_n[:, shifted]ᵀ` per tap into the weight's own layout, input gradient
 //! `W_tapᵀ · dY_n` added into the shifted planes; bias gradient a sum. The backward pass
@@ -7,7 +7,7 @@
 //!
 //! What it replaces: Burn's `conv2d` computes its weight gradient as a convolution with the
 //! output gradient as kernel (on flex `C_in` skinny products) and its input gradient as a
-//! transposed convolution; the composed [`crate::conv::conv2d_columns`] builds its columns
+//! transposed convolution; the composed [`super::columns::conv2d_columns`] builds its columns
 //! from Burn slices (two copies per kernel tap) and keeps every image's columns (`KH·KW` times
 //! the input) from the forward to the backward pass; the op before this one wrote and read
 //! back such columns (`KH·KW` times the input) in both passes.
@@ -22,64 +22,22 @@ use burn::backend::ops::{ActivationOps, FloatTensorOps, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::tensor::ops::ConvOptions;
 
-use super::tap_conv::Epilogue;
-use super::{contiguous, dims4, f32s, from_vec};
+use super::Then;
+use super::geometry::Geometry;
+use crate::ops::{contiguous, dims4, f32s, from_vec};
 
 type FlexTensor = FloatTensor<Flex>;
 
-/// Sizes of one convolution.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Geometry {
-    pub c: usize,
-    pub h: usize,
-    pub w: usize,
-    pub kh: usize,
-    pub kw: usize,
-    pub stride: [usize; 2],
-    pub pad: [usize; 2],
-    pub ho: usize,
-    pub wo: usize,
-}
-
-impl Geometry {
-    pub fn new(x: [usize; 4], weight: [usize; 4], options: &ConvOptions<2>) -> Self {
-        let [_, c, h, w] = x;
-        let [_, _, kh, kw] = weight;
-        let stride = options.stride;
-        let pad = options.padding_begin();
-        Self {
-            c,
-            h,
-            w,
-            kh,
-            kw,
-            stride,
-            pad,
-            ho: (h + 2 * pad[0] - kh) / stride[0] + 1,
-            wo: (w + 2 * pad[1] - kw) / stride[1] + 1,
-        }
-    }
-}
-
-/// What follows the convolution in [`forward`]: nothing, a ReLU, or a residual sum and a
-/// ReLU.
-#[derive(Debug, Clone)]
-pub(super) enum Then {
-    None,
-    Relu,
-    AddRelu(FlexTensor),
-}
-
 /// `conv2d(x, weight, options)·scale + bias` (per output channel; no scale: 1) on flex, then
-/// `then`: the shifted-tap products of [`super::tap_conv`] from [`TAP_PRODUCTS_FROM_CHANNELS`]
+/// `then`: the shifted-tap products of [`super::taps`] from [`TAP_PRODUCTS_FROM_CHANNELS`]
 /// input channels, Burn's `conv2d` below.
-pub(super) fn forward(
+pub(crate) fn forward(
     x: FlexTensor,
     weight: FlexTensor,
     scale: Option<FlexTensor>,
     bias: FlexTensor,
     options: &ConvOptions<2>,
-    then: Then,
+    then: Then<FlexTensor>,
 ) -> FlexTensor {
     let (xd, wd) = (dims4(&x), dims4(&weight));
     let g = Geometry::new(xd, wd, options);
@@ -91,7 +49,7 @@ pub(super) fn forward(
         };
         let y = Flex::conv2d(x, weight, Some(bias), options.clone());
         return match then {
-            Then::None => y,
+            Then::Nothing => y,
             Then::Relu => Flex::relu(y),
             Then::AddRelu(r) => Flex::relu(Flex::float_add(y, r)),
         };
@@ -106,18 +64,9 @@ pub(super) fn forward(
             &ones
         }
     };
-    let (relu, residual) = match then {
-        Then::None => (false, None),
-        Then::Relu => (true, None),
-        Then::AddRelu(r) => (true, Some(contiguous(r))),
-    };
-    let epilogue = match (&residual, relu) {
-        (Some(r), _) => Epilogue::AddRelu(f32s(r)),
-        (None, true) => Epilogue::Relu,
-        (None, false) => Epilogue::None,
-    };
+    let then = then.map(contiguous);
     let (x, w, b) = (f32s(&x), f32s(&weight), f32s(&bias));
-    let y = super::tap_conv::forward(x, n, w, scale, b, &g, epilogue);
+    let y = super::taps::forward(x, n, w, scale, b, &g, then.as_ref().map(f32s));
     from_vec(y, vec![n, o, g.ho, g.wo])
 }
 
@@ -127,9 +76,9 @@ pub(super) fn forward(
 const TAP_PRODUCTS_FROM_CHANNELS: usize = 16;
 
 #[derive(Debug)]
-struct GemmConvBackward;
+struct TapConvBackward;
 
-impl Backward<Flex, 3> for GemmConvBackward {
+impl Backward<Flex, 3> for TapConvBackward {
     type State = (NodeId, NodeId, ConvOptions<2>);
 
     fn backward(
@@ -151,7 +100,7 @@ impl Backward<Flex, 3> for GemmConvBackward {
             let s = Flex::float_sum_dim(Flex::float_reshape(s, [o, g.ho * g.wo].into()), 1);
             grads.register::<Flex>(node.id, Flex::float_reshape(s, [o].into()));
         }
-        let (dx, dw) = super::tap_conv::backward(
+        let (dx, dw) = super::taps::backward(
             f32s(&x),
             n,
             f32s(&weight),
@@ -169,15 +118,15 @@ impl Backward<Flex, 3> for GemmConvBackward {
     }
 }
 
-/// The op on `Autodiff<Flex, C>`: the forward above, [`GemmConvBackward`] registered when
+/// The op on `Autodiff<Flex, C>`: the forward above, [`TapConvBackward`] registered when
 /// anything is tracked.
-pub(super) fn autodiff<C: CheckpointStrategy>(
+pub(crate) fn autodiff<C: CheckpointStrategy>(
     x: FloatTensor<Autodiff<Flex, C>>,
     weight: FloatTensor<Autodiff<Flex, C>>,
     bias: FloatTensor<Autodiff<Flex, C>>,
     options: ConvOptions<2>,
 ) -> FloatTensor<Autodiff<Flex, C>> {
-    match GemmConvBackward
+    match TapConvBackward
         .prepare::<C>([x.node(), weight.node(), bias.node()])
         .compute_bound()
         .stateful()
@@ -191,7 +140,7 @@ pub(super) fn autodiff<C: CheckpointStrategy>(
                 None,
                 bias.into_primitive(),
                 &options,
-                Then::None,
+                Then::Nothing,
             );
             prep.finish((x_state, weight_state, options), output)
         }
@@ -201,7 +150,7 @@ pub(super) fn autodiff<C: CheckpointStrategy>(
             None,
             bias.into_primitive(),
             &options,
-            Then::None,
+            Then::Nothing,
         )),
     }
 }
@@ -217,18 +166,15 @@ impl<const N: usize> Backward<Flex, N> for FusedUntracked {
     fn backward(self, _: Ops<(), N>, _: &mut Gradients, _: &mut Checkpointer) {}
 }
 
-/// The fused ops on `Autodiff<Flex, C>`: `conv2d(x, weight)·scale + bias [+ residual]`,
-/// rectified if `relu` (always with a residual), in one output pass when nothing is tracked;
-/// otherwise the weight times the scale, the tracked op above, Burn's addition and
-/// [`super::R2cnnOps::relu_keeping_output`], each with its own backward step.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn fused_autodiff<C: CheckpointStrategy>(
+/// The fused ops on `Autodiff<Flex, C>`: `conv2d(x, weight)·scale + bias`, then `then`, in
+/// one output pass when nothing is tracked; otherwise the weight times the scale, the tracked
+/// op above, Burn's addition and [`crate::ops::relu`]'s op, each with its own backward step.
+pub(crate) fn fused_autodiff<C: CheckpointStrategy>(
     x: FloatTensor<Autodiff<Flex, C>>,
     weight: FloatTensor<Autodiff<Flex, C>>,
     scale: FloatTensor<Autodiff<Flex, C>>,
     bias: FloatTensor<Autodiff<Flex, C>>,
-    residual: Option<FloatTensor<Autodiff<Flex, C>>>,
-    relu: bool,
+    then: Then<FloatTensor<Autodiff<Flex, C>>>,
     options: ConvOptions<2>,
 ) -> FloatTensor<Autodiff<Flex, C>> {
     type Ad<C> = Autodiff<Flex, C>;
@@ -243,36 +189,34 @@ pub(super) fn fused_autodiff<C: CheckpointStrategy>(
         forward(x, w, Some(s), b, &options, then)
     };
     // The tracked composition.
-    let composed = |x: Float<C>, w: Float<C>, s: Float<C>, b: Float<C>, r: Option<Float<C>>| {
+    let composed = |x: Float<C>, w: Float<C>, s: Float<C>, b: Float<C>, then: Then<Float<C>>| {
         let o = dims4(&w.clone().into_primitive())[0];
         let s = <Ad<C> as FloatTensorOps<Ad<C>>>::float_reshape(s, [o, 1, 1, 1].into());
         let w = <Ad<C> as FloatTensorOps<Ad<C>>>::float_mul(w, s);
-        let add = r.is_some();
-        let mut y = autodiff::<C>(x, w, b, options.clone());
-        if let Some(r) = r {
-            y = <Ad<C> as FloatTensorOps<Ad<C>>>::float_add(y, r);
+        let y = autodiff::<C>(x, w, b, options.clone());
+        let relu = <Ad<C> as crate::ops::extension::R2cnnOps>::relu_keeping_output;
+        match then {
+            Then::Nothing => y,
+            Then::Relu => relu(y),
+            Then::AddRelu(r) => relu(<Ad<C> as FloatTensorOps<Ad<C>>>::float_add(y, r)),
         }
-        if relu || add {
-            y = <Ad<C> as super::R2cnnOps>::relu_keeping_output(y);
-        }
-        y
     };
-    match residual {
-        None => match FusedUntracked
+    match then {
+        Then::Nothing | Then::Relu => match FusedUntracked
             .prepare::<C>([x.node(), weight.node(), scale.node(), bias.node()])
             .compute_bound()
             .stateful()
         {
             OpsKind::UnTracked(prep) => {
-                let then = if relu { Then::Relu } else { Then::None };
+                let then = then.map(|_| unreachable!("no residual"));
                 prep.finish(fused(x, weight, scale, bias, then))
             }
             OpsKind::Tracked(prep) => {
                 drop(prep);
-                composed(x, weight, scale, bias, None)
+                composed(x, weight, scale, bias, then)
             }
         },
-        Some(r) => match FusedUntracked
+        Then::AddRelu(r) => match FusedUntracked
             .prepare::<C>([x.node(), weight.node(), scale.node(), bias.node(), r.node()])
             .compute_bound()
             .stateful()
@@ -283,7 +227,7 @@ pub(super) fn fused_autodiff<C: CheckpointStrategy>(
             }
             OpsKind::Tracked(prep) => {
                 drop(prep);
-                composed(x, weight, scale, bias, Some(r))
+                composed(x, weight, scale, bias, Then::AddRelu(r))
             }
         },
     }

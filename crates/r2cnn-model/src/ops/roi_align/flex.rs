@@ -16,7 +16,11 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
 use burn::backend::tensor::FloatTensor;
 use rayon::prelude::*;
 
-use super::{contiguous, dims4, f32s, from_vec};
+use burn::backend::Dispatch;
+use burn::tensor::Tensor;
+
+use crate::ops::extension::R2cnnOps;
+use crate::ops::{contiguous, dims4, f32s, from_vec};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -167,7 +171,7 @@ fn scatter_block(
 }
 
 /// `features [1, C, H, W]` → `[R, C, out_h, out_w]`.
-pub(super) fn forward(features: FlexTensor, taps: &RoiTaps) -> FlexTensor {
+pub(crate) fn forward(features: FlexTensor, taps: &RoiTaps) -> FlexTensor {
     let [n, c, h, w] = dims4(&features);
     assert_eq!(n, 1, "roi_align takes one image's features");
     let features = contiguous(features);
@@ -224,7 +228,7 @@ impl Backward<Flex, 1> for RoiAlignBackward {
 }
 
 /// The op on `Autodiff<Flex, C>`.
-pub(super) fn autodiff<C: CheckpointStrategy>(
+pub(crate) fn autodiff<C: CheckpointStrategy>(
     features: FloatTensor<Autodiff<Flex, C>>,
     taps: Arc<RoiTaps>,
 ) -> FloatTensor<Autodiff<Flex, C>> {
@@ -240,6 +244,14 @@ pub(super) fn autodiff<C: CheckpointStrategy>(
         }
         OpsKind::UnTracked(prep) => prep.finish(forward(features.into_primitive(), &taps)),
     }
+}
+
+/// The op on high-level tensors on flex ([`super::RoiAlign::forward`] checks the device).
+pub(crate) fn roi_align_flex(features: Tensor<4>, taps: RoiTaps) -> Tensor<4> {
+    Tensor::from_dispatch(<Dispatch as R2cnnOps>::roi_align(
+        features.into_dispatch(),
+        Arc::new(taps),
+    ))
 }
 
 #[cfg(test)]

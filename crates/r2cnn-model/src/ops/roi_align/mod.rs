@@ -10,8 +10,8 @@
 //! `c` is `Σ_y Σ_x Wy[i, y]·Wx[j, x]·F[c, y, x]`, where row `i` of `Wy` holds the averaged
 //! interpolation weights of the bin's sample rows (at most `2·sampling_ratio` non-zeros) and
 //! likewise `Wx`; the weights are built on the host from the box coordinates. On flex,
-//! [`RoiAlign::forward`] hands their non-zeros ([`RoiAlign::taps`]) to the
-//! [`crate::ops::roi_align`] op (plain loops, its own backward pass). Elsewhere
+//! [`RoiAlign::forward`] hands their non-zeros ([`RoiAlign::taps`]) to the flex op ([`flex`]:
+//! plain loops, its own backward pass). Elsewhere
 //! [`RoiAlign::forward_products`] runs two matrix products (`Wy·F`, then `·Wxᵀ` per box),
 //! whose backward passes are matrix products too; outside autodiff on each box's window of
 //! the map only (`pool_windowed`). [`RoiAlign::forward_grid_sample`] is the direct
@@ -30,7 +30,10 @@ use burn::tensor::ops::{
 };
 use grasp_geom::AxisBox;
 
-use crate::ops::RoiTaps;
+mod flex;
+
+pub use flex::RoiTaps;
+pub(crate) use flex::{autodiff, forward};
 
 /// RoIAlign settings for one output shape.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -112,7 +115,7 @@ fn window_class(count: usize, size: usize) -> usize {
 
 impl RoiAlign {
     /// Pools every box from one image's feature map: on flex through the
-    /// [`crate::ops::roi_align`] op (plain loops over each box's taps), elsewhere through
+    /// flex op (`ops::roi_align`) (plain loops over each box's taps), elsewhere through
     /// the separable matrix products.
     ///
     /// # Shapes
@@ -124,7 +127,7 @@ impl RoiAlign {
             return Tensor::zeros([0, c, self.out_h, self.out_w], &features.device());
         }
         if crate::ops::supported(&features) {
-            return crate::ops::roi_align(features, self.taps(boxes, [h, w]));
+            return flex::roi_align_flex(features, self.taps(boxes, [h, w]));
         }
         self.forward_products(features, boxes)
     }
