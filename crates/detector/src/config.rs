@@ -6,6 +6,8 @@
 //! accepted where a float is expected), then the merged tree is deserialised. `--set
 //! a.b=VALUE` goes through the same merge, `VALUE` parsed as TOML (bare words as strings).
 
+use cornell_data::split::SplitKind;
+use r2cnn_model::backend::BackendKind;
 use r2cnn_model::{R2cnnConfig, ResNetDepth};
 use serde::{Deserialize, Serialize};
 use toml::Value;
@@ -17,7 +19,8 @@ pub struct DataConfig {
     /// Dataset folder; empty = the embedded `data/cornell-synth`.
     pub dataset: String,
     /// `image` or `object`.
-    pub split: String,
+    #[serde(with = "by_name")]
+    pub split: SplitKind,
     /// Test fold, 1..=num_folds.
     pub fold: usize,
     /// Number of folds.
@@ -50,7 +53,8 @@ pub struct DataConfig {
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
     /// `resnet18`, `resnet34`, `resnet50` or `resnet101`.
-    pub backbone: String,
+    #[serde(with = "backbone_name")]
+    pub backbone: ResNetDepth,
     /// Trainable C4 stages from the top (0..=4).
     pub trainable_layers: usize,
     /// 0: frozen batch norm (torchvision, for ImageNet weights); N: group norm with N groups,
@@ -114,7 +118,7 @@ impl Default for ModelConfig {
         let net = R2cnnConfig::new();
         let (b, rpn, roi) = (&net.backbone, &net.rpn, &net.roi_heads);
         ModelConfig {
-            backbone: b.depth.torchvision_name().into(),
+            backbone: b.depth,
             trainable_layers: b.trainable_layers,
             norm_groups: b.norm_groups,
             weights: String::new(),
@@ -183,7 +187,8 @@ pub struct RunConfig {
     /// Stop after this many steps in total (0 = no cap): for smoke runs.
     pub max_steps: usize,
     /// Compute device: flex, ndarray, tch, cuda, wgpu.
-    pub device: String,
+    #[serde(with = "by_name")]
+    pub device: BackendKind,
     /// Device indices for data-parallel training (`[0, 1]` = two GPUs; the batch is split
     /// across them). One entry = single-device training.
     pub devices: Vec<usize>,
@@ -210,7 +215,7 @@ impl Default for TrainConfig {
         TrainConfig {
             data: DataConfig {
                 dataset: String::new(),
-                split: "image".into(),
+                split: SplitKind::Image,
                 fold: 1,
                 num_folds: 5,
                 copies: 25,
@@ -241,14 +246,60 @@ impl Default for TrainConfig {
                 validate_every: 1,
                 checkpoint_every: 0,
                 max_steps: 0,
-                device: "flex".into(),
+                device: BackendKind::Flex,
                 devices: vec![0],
             },
         }
     }
 }
 
+/// serde for a field held as its name: written with `Display`, read with `FromStr` (whose
+/// message, naming the accepted names, becomes the config error).
+mod by_name {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<T: std::fmt::Display, S: Serializer>(v: &T, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(v)
+    }
+
+    pub fn deserialize<'de, T, D>(d: D) -> Result<T, D::Error>
+    where
+        T: std::str::FromStr,
+        T::Err: std::fmt::Display,
+        D: Deserializer<'de>,
+    {
+        let name = String::deserialize(d)?;
+        name.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// serde for `model.backbone` as torchvision's name (`resnet50`), the names
+/// [`ResNetDepth::from_torchvision_name`] accepts.
+mod backbone_name {
+    use r2cnn_model::ResNetDepth;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &ResNetDepth, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(v.torchvision_name())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<ResNetDepth, D::Error> {
+        let name = String::deserialize(d)?;
+        ResNetDepth::from_torchvision_name(&name).ok_or_else(|| {
+            let names: Vec<&str> = ResNetDepth::ALL
+                .iter()
+                .map(|d| d.torchvision_name())
+                .collect();
+            serde::de::Error::custom(format!(
+                "unknown backbone `{name}`: expected one of {}",
+                names.join(", ")
+            ))
+        })
+    }
+}
+
 /// A config problem, naming the dotted key and where it came from.
+
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
     /// The overlay names a key the configuration does not have.
@@ -385,8 +436,18 @@ impl TrainConfig {
     }
 
     fn from_tree(tree: Value) -> Result<Self, ConfigError> {
-        tree.try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Invalid(e.to_string()))
+        tree.try_into().map_err(|e: toml::de::Error| {
+            // toml puts the key on a line of its own ("…\nin `model.backbone`"): one line,
+            // the key first.
+            let text = e.to_string();
+            let text = text.trim_end();
+            ConfigError::Invalid(match text.rsplit_once("\nin `") {
+                Some((message, key)) => {
+                    format!("`{}`: {}", key.trim_end_matches('`'), message.trim())
+                }
+                None => text.replace('\n', " "),
+            })
+        })
     }
 
     /// Applies a TOML document as an overlay; `source` names it in errors.
@@ -464,32 +525,10 @@ impl TrainConfig {
     /// Checks values the types cannot.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError::Invalid(m));
-        if self
-            .data
-            .split
-            .parse::<cornell_data::split::SplitKind>()
-            .is_err()
-        {
-            return bad(format!(
-                "data.split is `{}`, expected `image` or `object`",
-                self.data.split
-            ));
-        }
         if self.data.fold == 0 || self.data.fold > self.data.num_folds {
             return bad(format!(
                 "data.fold {} is out of range: folds are numbered 1 to {}",
                 self.data.fold, self.data.num_folds
-            ));
-        }
-        if ResNetDepth::from_torchvision_name(&self.model.backbone).is_none() {
-            let names: Vec<&str> = ResNetDepth::ALL
-                .iter()
-                .map(|d| d.torchvision_name())
-                .collect();
-            return bad(format!(
-                "model.backbone is `{}`, expected one of {}",
-                self.model.backbone,
-                names.join(", ")
             ));
         }
         if self.model.trainable_layers > 4 {
@@ -602,7 +641,12 @@ mod tests {
             .set("data.split = object")
             .unwrap();
         assert!(!c.model.inclined_nms);
-        assert_eq!(c.data.split, "object");
+        assert_eq!(c.data.split, SplitKind::Object);
+        // Named values name the key and the accepted names on one line.
+        assert_eq!(
+            c.set("model.backbone=resnet51").unwrap_err().to_string(),
+            "config: `model.backbone`: unknown backbone `resnet51`: expected one of resnet18, resnet34, resnet50, resnet101"
+        );
     }
 
     #[test]

@@ -102,8 +102,11 @@ impl Detector {
                 &format!("{} (stored config)", path.display()),
             )
             .with_context(|| format!("{}: the stored config", path.display()))?;
-        let name = device.unwrap_or(&config.run.device).to_string();
-        let device = backend::device(&name, 0).map_err(anyhow::Error::msg)?;
+        let kind = match device {
+            Some(name) => name.parse().map_err(anyhow::Error::msg)?,
+            None => config.run.device,
+        };
+        let device = backend::device(kind, 0).map_err(anyhow::Error::msg)?;
         let fresh = init_model(&config, &device, &device, None);
         let model = load_model_bytes(fresh, &ck.model, path)?;
         let mut d = Self::new(model, config, device);

@@ -45,7 +45,7 @@ impl Fold {
             },
         )?;
         let split = SplitConfig {
-            kind: cfg.data.split.parse()?,
+            kind: cfg.data.split,
             num_folds: cfg.data.num_folds,
             seed: cfg.run.seed,
         };

@@ -10,21 +10,18 @@ use burn::tensor::Bytes;
 use r2cnn_model::anchors::AnchorConfig;
 use r2cnn_model::roi_heads::RoiHeadsConfig;
 use r2cnn_model::rpn::RpnConfig;
-use r2cnn_model::{R2cnn, R2cnnConfig, ResNetC4Config, ResNetDepth};
+use r2cnn_model::{R2cnn, R2cnnConfig, ResNetC4Config};
 
 use crate::checkpoint::Checkpoint;
 use crate::config::TrainConfig;
 
-/// The network a config describes: `R2cnnConfig` with every `[model]` key applied. The
-/// config is validated first ([`TrainConfig::validate`]); an unknown backbone name falls
-/// back to the default depth only for a config that skipped validation.
+/// The network a config describes: `R2cnnConfig` with every `[model]` key applied.
 pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
     let m = &cfg.model;
     let net = R2cnnConfig::new();
-    let depth = ResNetDepth::from_torchvision_name(&m.backbone).unwrap_or(net.backbone.depth);
     R2cnnConfig {
         backbone: ResNetC4Config {
-            depth,
+            depth: m.backbone,
             trainable_layers: m.trainable_layers,
             norm_groups: m.norm_groups,
         },
@@ -152,6 +149,8 @@ mod tests {
         );
     }
 
+    use r2cnn_model::ResNetDepth;
+
     #[test]
     fn every_tunable_key_reaches_the_network() {
         let cfg = TrainConfig::default()
@@ -211,14 +210,22 @@ mod tests {
             e.to_string(),
             "config: model.nms_thresh must be in [0, 1], got 1.5"
         );
-        let e = cfg
-            .set("model.backbone=resnet51")
-            .unwrap()
-            .validate()
-            .unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "config: model.backbone is `resnet51`, expected one of resnet18, resnet34, resnet50, resnet101"
+        let e = cfg.set("model.backbone=resnet51").unwrap_err().to_string();
+        assert!(
+            e.contains(
+                "unknown backbone `resnet51`: expected one of resnet18, resnet34, resnet50, resnet101"
+            ),
+            "{e}"
+        );
+        let e = cfg.set("data.split=diagonal").unwrap_err().to_string();
+        assert!(
+            e.contains("unknown split `diagonal`: expected `image` or `object`"),
+            "{e}"
+        );
+        let e = cfg.set("run.device=abacus").unwrap_err().to_string();
+        assert!(
+            e.contains("unknown device `abacus`: expected one of flex"),
+            "{e}"
         );
     }
 }

@@ -162,7 +162,7 @@ pub fn cross_validate(
     let accs: Vec<f64> = results.iter().map(|r| r.accuracy).collect();
     let (mean, std) = mean_std(&accs);
     Ok(CrossValidation {
-        split: cfg.data.split.clone(),
+        split: cfg.data.split.to_string(),
         protocol: protocol.to_string(),
         folds: results,
         mean,
@@ -332,7 +332,7 @@ fn load_config(opts: &Table1Options, file: &str, split: &str) -> Result<TrainCon
     } else if let Some(d) = &opts.dataset {
         cfg.data.dataset = d.display().to_string();
     }
-    cfg.data.split = split.to_string();
+    cfg.data.split = split.parse()?;
     for s in &opts.sets {
         cfg = cfg.set(s)?;
     }
@@ -483,7 +483,7 @@ mod tests {
             let c = load_config(&opts, row.config, "object").unwrap();
             assert_eq!(c.model.inclined_nms, row.nms);
             assert_eq!(c.run.max_steps, 1);
-            assert_eq!(c.data.split, "object");
+            assert_eq!(c.data.split, cornell_data::split::SplitKind::Object);
         }
     }
 }

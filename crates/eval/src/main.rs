@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use cornell_data::split::{Folds, SplitConfig};
+use cornell_data::split::{Folds, SplitConfig, SplitKind};
 use cornell_data::{CornellDataset, OpenOptions, embedded_dataset_dir};
 use detector::fold::{Fold, dataset_dir};
 use detector::{Detector, Which};
@@ -104,9 +104,9 @@ struct RunArgs {
     /// Another test fold than the run's.
     #[arg(long)]
     fold: Option<usize>,
-    /// Another split than the run's.
+    /// Another split than the run's (`image` or `object`).
     #[arg(long)]
-    split: Option<String>,
+    split: Option<SplitKind>,
     /// Use last.ckpt even when best.ckpt exists.
     #[arg(long)]
     last: bool,
@@ -179,7 +179,7 @@ struct PlotArgs {
 struct CrossvalArgs {
     /// `image` or `object`.
     #[arg(long)]
-    split: String,
+    split: SplitKind,
     #[command(flatten)]
     config: ConfigArgs,
     /// Folds to run (default 1..=5).

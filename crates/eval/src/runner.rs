@@ -124,7 +124,7 @@ pub fn evaluate(
             fps: f64::NAN,
             images: 0,
             warmup,
-            backend: config.run.device.clone(),
+            backend: config.run.device.to_string(),
             threads: threads(),
         }
     } else {
@@ -136,7 +136,7 @@ pub fn evaluate(
             fps: 1.0 / m,
             images: times.len(),
             warmup,
-            backend: detector.config().run.device.clone(),
+            backend: detector.config().run.device.to_string(),
             threads: threads(),
         }
     };

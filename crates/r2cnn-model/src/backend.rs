@@ -30,41 +30,102 @@ pub fn features() -> Vec<&'static str> {
     .collect()
 }
 
-/// The backends this build knows, in the order `--help` lists them.
-pub fn available() -> Vec<&'static str> {
-    let mut v = vec!["flex"];
-    if cfg!(feature = "ndarray") {
-        v.push("ndarray");
-    }
-    if cfg!(feature = "tch") {
-        v.push("tch");
-    }
-    if cfg!(feature = "cuda") {
-        v.push("cuda");
-    }
-    if cfg!(feature = "wgpu") {
-        v.push("wgpu");
-    }
-    v
+/// A compute backend, by the name `--device` and `run.device` take. Every name parses
+/// whatever this build holds; [`device`] says when a backend is not compiled in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BackendKind {
+    /// Burn's pure-Rust CPU backend, always compiled in (the default).
+    Flex,
+    /// Burn's ndarray CPU backend (feature `ndarray`).
+    Ndarray,
+    /// libtorch through tch (feature `tch`).
+    Tch,
+    /// CUDA through cubecl (feature `cuda`).
+    Cuda,
+    /// wgpu (Vulkan, Metal, DX12) through cubecl (feature `wgpu`).
+    Wgpu,
 }
 
-/// The device for a backend name, device index `index` where the backend has several.
-pub fn device(name: &str, index: usize) -> Result<Device, String> {
+impl BackendKind {
+    /// Every backend, in the order `--help` lists them.
+    pub const ALL: [BackendKind; 5] = [
+        BackendKind::Flex,
+        BackendKind::Ndarray,
+        BackendKind::Tch,
+        BackendKind::Cuda,
+        BackendKind::Wgpu,
+    ];
+
+    /// The name (`flex`, `ndarray`, `tch`, `cuda`, `wgpu`), also the crate feature's.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendKind::Flex => "flex",
+            BackendKind::Ndarray => "ndarray",
+            BackendKind::Tch => "tch",
+            BackendKind::Cuda => "cuda",
+            BackendKind::Wgpu => "wgpu",
+        }
+    }
+
+    /// Whether this build has the backend.
+    pub fn compiled_in(self) -> bool {
+        match self {
+            BackendKind::Flex => true,
+            BackendKind::Ndarray => cfg!(feature = "ndarray"),
+            BackendKind::Tch => cfg!(feature = "tch"),
+            BackendKind::Cuda => cfg!(feature = "cuda"),
+            BackendKind::Wgpu => cfg!(feature = "wgpu"),
+        }
+    }
+}
+
+impl std::fmt::Display for BackendKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for BackendKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
+                format!("unknown device `{s}`: expected one of {}", names.join(", "))
+            })
+    }
+}
+
+/// The backends this build has, in the order `--help` lists them.
+pub fn available() -> Vec<&'static str> {
+    BackendKind::ALL
+        .into_iter()
+        .filter(|k| k.compiled_in())
+        .map(BackendKind::name)
+        .collect()
+}
+
+/// The device of backend `kind`, device index `index` where the backend has several.
+pub fn device(kind: BackendKind, index: usize) -> Result<Device, String> {
     let _ = index;
-    match name {
-        "flex" => Ok(Device::flex()),
+    match kind {
+        BackendKind::Flex => Ok(Device::flex()),
         #[cfg(feature = "ndarray")]
         #[allow(deprecated)]
-        "ndarray" => Ok(Device::ndarray()),
+        BackendKind::Ndarray => Ok(Device::ndarray()),
         #[cfg(feature = "tch")]
         #[allow(deprecated)]
-        "tch" => Ok(Device::libtorch()),
+        BackendKind::Tch => Ok(Device::libtorch()),
         #[cfg(feature = "cuda")]
-        "cuda" => Ok(Device::cuda(index)),
+        BackendKind::Cuda => Ok(Device::cuda(index)),
         #[cfg(feature = "wgpu")]
-        "wgpu" => Ok(Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(index))),
+        BackendKind::Wgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(index))),
+        #[allow(unreachable_patterns)]
         other => Err(format!(
-            "unknown or not compiled-in device `{other}`: this build has {} (enable the crate feature of the same name)",
+            "device `{other}` is not compiled in: this build has {} (enable the crate feature of the same name)",
             available().join(", ")
         )),
     }
@@ -77,11 +138,22 @@ mod tests {
     #[test]
     fn flex_is_always_there_and_unknown_names_are_errors() {
         assert!(available().contains(&"flex"));
-        assert!(device("flex", 0).is_ok());
-        let e = device("abacus", 0).unwrap_err();
-        assert!(
-            e.contains("unknown or not compiled-in device `abacus`") && e.contains("flex"),
-            "{e}"
+        assert!(device(BackendKind::Flex, 0).is_ok());
+        let e = "abacus".parse::<BackendKind>().unwrap_err();
+        assert_eq!(
+            e,
+            "unknown device `abacus`: expected one of flex, ndarray, tch, cuda, wgpu"
         );
+        for k in BackendKind::ALL {
+            assert_eq!(k.name().parse::<BackendKind>(), Ok(k));
+            assert_eq!(device(k, 0).is_ok(), k.compiled_in(), "{k}");
+        }
+        if !BackendKind::Cuda.compiled_in() {
+            let e = device(BackendKind::Cuda, 0).unwrap_err();
+            assert!(
+                e.starts_with("device `cuda` is not compiled in: this build has flex"),
+                "{e}"
+            );
+        }
     }
 }

@@ -5,7 +5,9 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use cornell_data::split::SplitKind;
 use detector::config::TrainConfig;
+use r2cnn_model::backend::BackendKind;
 use train::config_args::ConfigArgs;
 use train::run::{RunOptions, run};
 
@@ -21,7 +23,7 @@ struct Cli {
     fold: Option<usize>,
     /// `image` or `object`.
     #[arg(long)]
-    split: Option<String>,
+    split: Option<SplitKind>,
     #[command(flatten)]
     config: ConfigArgs,
     /// Run directory (default: runs/SPLIT-foldN-UNIXTIME).
@@ -32,7 +34,7 @@ struct Cli {
     resume: bool,
     /// Compute device: flex (default), or ndarray, tch, cuda, wgpu when built with that feature.
     #[arg(long)]
-    device: Option<String>,
+    device: Option<BackendKind>,
     /// Data-parallel training over these device indices, e.g. --devices 0,1 with --device
     /// cuda: the batch (optim.batch_size) is split across them.
     #[arg(long, value_delimiter = ',')]
@@ -62,11 +64,11 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
         if let Some(f) = cli.fold {
             cfg.data.fold = f;
         }
-        if let Some(s) = &cli.split {
-            cfg.data.split = s.clone();
+        if let Some(s) = cli.split {
+            cfg.data.split = s;
         }
-        if let Some(d) = &cli.device {
-            cfg.run.device = d.clone();
+        if let Some(d) = cli.device {
+            cfg.run.device = d;
         }
         if let Some(d) = &cli.devices {
             cfg.run.devices = d.clone();

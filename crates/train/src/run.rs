@@ -250,11 +250,11 @@ impl<'a> Session<'a> {
             .run
             .devices
             .iter()
-            .map(|&i| backend::device(&cfg.run.device, i).map(|d| d.autodiff()))
+            .map(|&i| backend::device(cfg.run.device, i).map(|d| d.autodiff()))
             .collect::<Result<_, _>>()
             .map_err(anyhow::Error::msg)?;
         let plain =
-            backend::device(&cfg.run.device, cfg.run.devices[0]).map_err(anyhow::Error::msg)?;
+            backend::device(cfg.run.device, cfg.run.devices[0]).map_err(anyhow::Error::msg)?;
         let mut model = init_model(cfg, &plain, &devices[0], Some(cfg.run.seed));
         if !cfg.model.weights.is_empty() {
             let (b, report) = load_torchvision(model.backbone, Path::new(&cfg.model.weights))?;

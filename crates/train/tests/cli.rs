@@ -95,7 +95,21 @@ fn config_errors_are_one_line() {
         dir.path().join("x").to_str().unwrap(),
     ]);
     assert!(
-        !ok && err.contains("unknown or not compiled-in device `abacus`"),
+        !ok && err
+            .contains("unknown device `abacus`: expected one of flex, ndarray, tch, cuda, wgpu"),
         "{err}"
     );
+    // A known backend this build lacks is named as such (the default build has flex only).
+    if !r2cnn_model::backend::BackendKind::Cuda.compiled_in() {
+        let (ok, _, err) = train(&[
+            "--device",
+            "cuda",
+            "--out",
+            dir.path().join("y").to_str().unwrap(),
+        ]);
+        assert!(
+            !ok && err.contains("device `cuda` is not compiled in: this build has flex"),
+            "{err}"
+        );
+    }
 }
