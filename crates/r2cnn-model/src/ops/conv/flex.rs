@@ -126,6 +126,11 @@ pub(crate) fn autodiff<C: CheckpointStrategy>(
     bias: FloatTensor<Autodiff<Flex, C>>,
     options: ConvOptions<2>,
 ) -> FloatTensor<Autodiff<Flex, C>> {
+    type Float<C> = FloatTensor<Autodiff<Flex, C>>;
+    let plain = |x: Float<C>, w: Float<C>, b: Float<C>, options: &ConvOptions<2>| {
+        let (x, w, b) = (x.into_primitive(), w.into_primitive(), b.into_primitive());
+        forward(x, w, None, b, options, Then::Nothing)
+    };
     match TapConvBackward
         .prepare::<C>([x.node(), weight.node(), bias.node()])
         .compute_bound()
@@ -134,24 +139,10 @@ pub(crate) fn autodiff<C: CheckpointStrategy>(
         OpsKind::Tracked(mut prep) => {
             let x_state = prep.checkpoint(&x);
             let weight_state = prep.checkpoint(&weight);
-            let output = forward(
-                x.into_primitive(),
-                weight.into_primitive(),
-                None,
-                bias.into_primitive(),
-                &options,
-                Then::Nothing,
-            );
+            let output = plain(x, weight, bias, &options);
             prep.finish((x_state, weight_state, options), output)
         }
-        OpsKind::UnTracked(prep) => prep.finish(forward(
-            x.into_primitive(),
-            weight.into_primitive(),
-            None,
-            bias.into_primitive(),
-            &options,
-            Then::Nothing,
-        )),
+        OpsKind::UnTracked(prep) => prep.finish(plain(x, weight, bias, &options)),
     }
 }
 
