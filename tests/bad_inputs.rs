@@ -29,7 +29,7 @@ fn trained() -> (tempfile::TempDir, TrainConfig) {
     let cfg = smoke();
     let opts = RunOptions {
         out_dir: out.path().to_path_buf(),
-        resume: false,
+        start: train::run_dir::Start::Fresh,
         quiet: true,
     };
     run(&cfg, &opts).unwrap();
@@ -94,7 +94,7 @@ fn dataset_folder_empty() {
             &cfg,
             &RunOptions {
                 out_dir: out.path().join("r"),
-                resume: false,
+                start: train::run_dir::Start::Fresh,
                 quiet: true
             }
         )
@@ -177,7 +177,7 @@ fn checkpoint_from_a_different_architecture() {
             &other,
             &RunOptions {
                 out_dir: out.path().to_path_buf(),
-                resume: true,
+                start: train::run_dir::Start::Resume,
                 quiet: true
             }
         )
@@ -199,7 +199,7 @@ fn run_directory_that_is_a_file() {
             &smoke(),
             &RunOptions {
                 out_dir: f.path().join("run"),
-                resume: false,
+                start: train::run_dir::Start::Fresh,
                 quiet: true
             }
         )
@@ -215,9 +215,13 @@ fn checkpoint_that_cannot_be_written_keeps_the_good_one() {
     let out = tempfile::tempdir().unwrap();
     let cfg = smoke().set("run.max_steps=2").unwrap();
     let first = cfg.clone().set("run.max_steps=1").unwrap();
-    let opts = |resume| RunOptions {
+    let opts = |resume: bool| RunOptions {
         out_dir: out.path().to_path_buf(),
-        resume,
+        start: if resume {
+            train::run_dir::Start::Resume
+        } else {
+            train::run_dir::Start::Fresh
+        },
         quiet: true,
     };
     run(&first, &opts(false)).unwrap();

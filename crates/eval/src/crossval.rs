@@ -14,6 +14,7 @@ use detector::{Detector, Which};
 use serde::Serialize;
 use serde_json::json;
 use train::run::{RunOptions, run};
+use train::run_dir::Start;
 
 use crate::runner::evaluate;
 use crate::score::Protocol;
@@ -70,13 +71,15 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
 
 /// Trains (or finishes training) fold `fold` of `cfg` in `dir`, resuming a run already there.
 pub fn train_fold(cfg: &TrainConfig, dir: &Path, quiet: bool) -> Result<f64> {
-    let resume = dir.join("last.ckpt").is_file();
+    // A fold already started (config.toml written, even before its first checkpoint) is
+    // continued; `run` starts it over from its own config when no checkpoint came yet.
+    let resume = dir.join("config.toml").is_file();
     if resume {
         let stored = std::fs::read_to_string(dir.join("config.toml"))
             .with_context(|| format!("reading {}/config.toml", dir.display()))?;
         if stored != cfg.to_toml() {
             bail!(
-                "{} holds a run with another config; use another --out or remove it",
+                "{} holds a run with another config; use another --out, or move that run aside",
                 dir.display()
             );
         }
@@ -86,7 +89,7 @@ pub fn train_fold(cfg: &TrainConfig, dir: &Path, quiet: bool) -> Result<f64> {
         cfg,
         &RunOptions {
             out_dir: dir.to_path_buf(),
-            resume,
+            start: if resume { Start::Resume } else { Start::Fresh },
             quiet,
         },
     )

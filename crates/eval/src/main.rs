@@ -118,7 +118,9 @@ struct RunArgs {
     /// Untimed passes before timing.
     #[arg(long, default_value_t = 2)]
     warmup: usize,
-    /// Output folder (default: the run directory).
+    /// Output folder (default: the run directory): predictions.json, results.json (and
+    /// gallery.png) are written there, replacing an earlier eval run's; the run's config,
+    /// metrics and checkpoints are never touched.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Also write gallery.png there.
@@ -185,7 +187,9 @@ struct CrossvalArgs {
     /// Folds to run (default 1..=5).
     #[arg(long, value_delimiter = ',')]
     folds: Option<Vec<usize>>,
-    /// Output folder (one run per fold, crossval.md, crossval.json).
+    /// Output folder: one training run per fold in fold-N (a fold already there is continued
+    /// when its config.toml is this config, refused otherwise; never overwritten), its
+    /// predictions and results, and crossval.md / crossval.json (rewritten each time).
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
@@ -201,7 +205,9 @@ struct Table1Args {
     /// Folder with the table1-*.toml overlays.
     #[arg(long, default_value = "configs")]
     configs: PathBuf,
-    /// Output folder.
+    /// Output folder: one training run per (anchor setting, split, fold), continued when
+    /// already there with the same config and refused otherwise (never overwritten), and
+    /// table1.md / table1.json (rewritten each time).
     #[arg(long)]
     out: PathBuf,
     /// One step per fold of a tiny network on the embedded data (what CI runs).

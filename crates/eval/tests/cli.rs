@@ -37,7 +37,7 @@ fn tiny_run(dir: &Path) -> PathBuf {
         &cfg,
         &train::run::RunOptions {
             out_dir: out.clone(),
-            resume: false,
+            start: train::run_dir::Start::Fresh,
             quiet: true,
         },
     )

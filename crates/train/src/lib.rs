@@ -7,6 +7,7 @@
 //!   CPU setting;
 //! - [`data`]: the fold's augmented training images and the test images;
 //! - [`run`]: the loop (SGD, logging to `metrics.jsonl`, validation, checkpoints, resume);
+//! - [`run_dir`]: a run directory is never overwritten implicitly, one writer at a time;
 //! - [`parallel`]: data-parallel steps over several devices (`--devices 0,1`);
 //! - [`sgd`]: PyTorch's SGD update (momentum, dampening, weight decay), lean on memory.
 
@@ -14,4 +15,5 @@ pub mod config_args;
 pub mod data;
 pub mod parallel;
 pub mod run;
+pub mod run_dir;
 pub mod sgd;

@@ -10,6 +10,7 @@ use detector::config::TrainConfig;
 use r2cnn_model::backend::BackendKind;
 use train::config_args::ConfigArgs;
 use train::run::{RunOptions, run};
+use train::run_dir::Start;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -26,12 +27,17 @@ struct Cli {
     split: Option<SplitKind>,
     #[command(flatten)]
     config: ConfigArgs,
-    /// Run directory (default: runs/SPLIT-foldN-UNIXTIME).
+    /// Run directory (default: runs/SPLIT-foldN-UNIXTIME). train writes config.toml,
+    /// metrics.jsonl, last.ckpt, prev.ckpt and best.ckpt there, and refuses a directory that
+    /// already holds a run (see --resume, --restart); one train process per directory.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in --out from its last checkpoint, with its own config.toml.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "restart")]
     resume: bool,
+    /// Start over in --out: a run already there is moved to OUT.old-N first (never deleted).
+    #[arg(long)]
+    restart: bool,
     /// Compute device: flex (default), or ndarray, tch, cuda, wgpu when built with that feature.
     #[arg(long)]
     device: Option<BackendKind>,
@@ -92,7 +98,13 @@ fn main() -> ExitCode {
             &cfg,
             &RunOptions {
                 out_dir: out,
-                resume: cli.resume,
+                start: if cli.resume {
+                    Start::Resume
+                } else if cli.restart {
+                    Start::Restart
+                } else {
+                    Start::Fresh
+                },
                 quiet: false,
             },
         )

@@ -30,6 +30,7 @@ use serde_json::json;
 
 use crate::data::FoldData;
 use crate::parallel::{shard_ranges, sharded_gradients};
+use crate::run_dir::{RunLock, Start, prepare};
 use crate::sgd::SgdSettings;
 
 /// How to run.
@@ -37,8 +38,9 @@ use crate::sgd::SgdSettings;
 pub struct RunOptions {
     /// The run directory (created).
     pub out_dir: PathBuf,
-    /// Continue from `out_dir/last.ckpt`.
-    pub resume: bool,
+    /// Fresh (refused where `out_dir` holds a run), resume from `out_dir/last.ckpt`, or
+    /// restart (the old run moved to `out_dir.old-N`); see [`crate::run_dir`].
+    pub start: Start,
     /// No progress output at all (tests).
     pub quiet: bool,
 }
@@ -233,6 +235,8 @@ struct Session<'a> {
     metrics: Metrics,
     data: FoldData,
     summary: RunSummary,
+    /// Held for the run's lifetime: one writer per run directory.
+    _lock: RunLock,
 }
 
 impl<'a> Session<'a> {
@@ -243,8 +247,15 @@ impl<'a> Session<'a> {
     fn start(cfg: &'a TrainConfig, opts: &'a RunOptions) -> Result<(Self, R2cnn)> {
         cfg.validate()?;
         let dir = &opts.out_dir;
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("creating the run directory {}", dir.display()))?;
+        let (lock, moved) = prepare(dir, opts.start)?;
+        if let (Some(to), false) = (&moved, opts.quiet) {
+            println!(
+                "moved the previous run in {} to {}",
+                dir.display(),
+                to.display()
+            );
+        }
+        let resume = opts.start == Start::Resume;
         let resolved = cfg.to_toml();
         let devices: Vec<Device> = cfg
             .run
@@ -279,7 +290,7 @@ impl<'a> Session<'a> {
             best_accuracy: -1.0,
         };
         let no_checkpoint_yet = !dir.join("last.ckpt").exists() && !dir.join(PREVIOUS).exists();
-        if opts.resume && no_checkpoint_yet {
+        if resume && no_checkpoint_yet {
             // Killed before its first checkpoint: nothing to lose, start over with the run's config.
             if !opts.quiet {
                 eprintln!(
@@ -290,7 +301,7 @@ impl<'a> Session<'a> {
             std::fs::write(dir.join("metrics.jsonl"), "")
                 .with_context(|| format!("truncating {}/metrics.jsonl", dir.display()))?;
         }
-        if opts.resume && !no_checkpoint_yet {
+        if resume && !no_checkpoint_yet {
             let (ck, used) = resume_checkpoint(dir, &resolved, opts.quiet)?;
             model = load_model_bytes(model, &ck.model, &used)?;
             optim = optim
@@ -352,6 +363,7 @@ impl<'a> Session<'a> {
             metrics,
             data,
             summary,
+            _lock: lock,
         };
         Ok((session, model))
     }

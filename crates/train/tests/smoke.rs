@@ -9,6 +9,7 @@ use detector::checkpoint::Checkpoint;
 use detector::config::TrainConfig;
 use detector::network::{checkpoint_weights, init_model, load_model_bytes};
 use train::run::{RunOptions, run};
+use train::run_dir::Start;
 
 fn smoke() -> TrainConfig {
     TrainConfig::default()
@@ -19,7 +20,7 @@ fn smoke() -> TrainConfig {
 fn opts(dir: &Path, resume: bool) -> RunOptions {
     RunOptions {
         out_dir: dir.to_path_buf(),
-        resume,
+        start: if resume { Start::Resume } else { Start::Fresh },
         quiet: true,
     }
 }
