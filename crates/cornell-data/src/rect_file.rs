@@ -77,7 +77,7 @@ pub fn parse_rect_file(text: &str, path: &Path) -> Result<RectFile> {
         }
         points.push((line_no, (!has_nan).then_some(Point::new(xy[0], xy[1]))));
     }
-    if points.len() % 4 != 0 {
+    if !points.len().is_multiple_of(4) {
         let first_of_incomplete = points[points.len() - points.len() % 4].0;
         return Err(err(
             first_of_incomplete,

@@ -428,7 +428,11 @@ impl<'a> Session<'a> {
         ips: f64,
         bar: Option<&ProgressBar>,
     ) -> Result<()> {
-        if self.progress.global_step % self.cfg.run.log_every.max(1) != 0 {
+        if !self
+            .progress
+            .global_step
+            .is_multiple_of(self.cfg.run.log_every.max(1))
+        {
             return Ok(());
         }
         let total: f64 = values.iter().map(|(_, v)| v).sum();
@@ -519,7 +523,10 @@ impl<'a> Session<'a> {
             let capped = cfg.run.max_steps > 0 && self.progress.global_step >= cfg.run.max_steps;
             if capped
                 || (cfg.run.checkpoint_every > 0
-                    && self.progress.global_step % cfg.run.checkpoint_every == 0)
+                    && self
+                        .progress
+                        .global_step
+                        .is_multiple_of(cfg.run.checkpoint_every))
             {
                 self.save(&model, &self.last())?;
             }
@@ -540,7 +547,7 @@ impl<'a> Session<'a> {
         self.progress.epoch = epoch + 1;
         self.progress.step_in_epoch = 0;
         if cfg.run.validate_every > 0
-            && (epoch + 1) % cfg.run.validate_every == 0
+            && (epoch + 1).is_multiple_of(cfg.run.validate_every)
             && !self.data.test.is_empty()
         {
             let detector = Detector::new(model.valid(), cfg.clone(), self.plain.clone());

@@ -57,7 +57,7 @@ impl Norm {
     /// `channels`), weight 1 and bias 0, both trainable.
     pub fn group(channels: usize, groups: usize, device: &Device) -> Self {
         let mut g = groups.clamp(1, channels);
-        while channels % g != 0 {
+        while !channels.is_multiple_of(g) {
             g -= 1;
         }
         let mut layer = Self::frozen_batch(channels, device);

@@ -150,7 +150,7 @@ impl Planes {
         let base = by_cache.min(most).max(1).div_ceil(threads) * threads;
         // Prefer a tile count that divides the rows evenly (up to twice as many tiles).
         let tiles = (base..=2 * base)
-            .find(|t| ho % t == 0)
+            .find(|t| ho.is_multiple_of(*t))
             .unwrap_or(base)
             .min(ho);
         ho.div_ceil(tiles)
