@@ -13,7 +13,28 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::{ConfigError, TrainConfig};
+
 const MAGIC: &[u8; 8] = b"R2GCKPT1";
+
+/// The checkpoint format this build writes, and the newest it reads. Format 1: the files
+/// written before the header carried a format (read as 1); format 2 adds `format` and `writer`
+/// to the header. Raise it when the layout or the header changes meaning, and keep reading
+/// the older formats (`tests/fixtures/` holds one file of each, read by the tests).
+pub const FORMAT: u32 = 2;
+
+/// Who wrote a checkpoint that was read from a file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WrittenBy {
+    /// Its checkpoint format ([`FORMAT`] or older).
+    pub format: u32,
+    /// The writing program and version, e.g. `r2grasp 0.1.0` (empty for format 1).
+    pub writer: String,
+}
+
+fn format_one() -> u32 {
+    1
+}
 
 /// Where the run stands.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,6 +51,11 @@ pub struct Progress {
 
 #[derive(Debug, Serialize, Deserialize)]
 struct Header {
+    /// Missing in format 1.
+    #[serde(default = "format_one")]
+    format: u32,
+    #[serde(default)]
+    writer: String,
     progress: Progress,
     config_toml: String,
     model_len: u64,
@@ -48,18 +74,34 @@ pub struct Checkpoint {
     pub model: Vec<u8>,
     /// Optimiser state.
     pub optim: Vec<u8>,
+    /// Set when read from a file; writing always stamps [`FORMAT`] and this build.
+    pub written_by: Option<WrittenBy>,
 }
 
 /// A checkpoint that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    /// Reading or writing failed.
-    #[error("{}: {source}", path.display())]
+    /// Reading or writing failed (the OS error is part of the message, not a separate
+    /// cause, so a one-line chain says it once).
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
+    },
+    /// Written by a newer r2grasp in a format this build does not read.
+    #[error(
+        "{}: checkpoint format {format} (written by {writer}) is newer than this build reads (format {FORMAT} and older); read it with that version or a newer r2grasp",
+        path.display()
+    )]
+    NewerFormat {
+        /// The file.
+        path: PathBuf,
+        /// Its format.
+        format: u32,
+        /// Its writer.
+        writer: String,
     },
     /// Not a checkpoint, truncated, or its checksum does not match.
     #[error("{}: corrupt checkpoint: {reason}", path.display())]
@@ -93,11 +135,13 @@ impl Checkpoint {
         path: &Path,
         previous: Option<&Path>,
     ) -> Result<(), CheckpointError> {
-        let io = |source| CheckpointError::Io {
+        let io = |cause| CheckpointError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         };
         let header = Header {
+            format: FORMAT,
+            writer: format!("r2grasp {}", env!("CARGO_PKG_VERSION")),
             progress: self.progress.clone(),
             config_toml: self.config_toml.clone(),
             model_len: self.model.len() as u64,
@@ -106,21 +150,26 @@ impl Checkpoint {
         };
         let header = serde_json::to_vec(&header).expect("header serialises");
         let tmp = path.with_extension("ckpt.tmp");
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(MAGIC).map_err(io)?;
-        f.write_all(&(header.len() as u64).to_le_bytes())
-            .map_err(io)?;
-        f.write_all(&header).map_err(io)?;
-        f.write_all(&self.model).map_err(io)?;
-        f.write_all(&self.optim).map_err(io)?;
-        f.sync_all().map_err(io)?;
-        drop(f);
+        let written = (|| {
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(MAGIC)?;
+            f.write_all(&(header.len() as u64).to_le_bytes())?;
+            f.write_all(&header)?;
+            f.write_all(&self.model)?;
+            f.write_all(&self.optim)?;
+            f.sync_all()
+        })();
+        if let Err(e) = written {
+            // A full disk leaves no half-written temp file taking the space (best effort).
+            let _ = std::fs::remove_file(&tmp);
+            return Err(io(e));
+        }
         if let Some(prev) = previous
             && path.exists()
         {
-            std::fs::rename(path, prev).map_err(|source| CheckpointError::Io {
+            std::fs::rename(path, prev).map_err(|cause| CheckpointError::Io {
                 path: prev.to_path_buf(),
-                source,
+                cause,
             })?;
         }
         std::fs::rename(&tmp, path).map_err(io)?;
@@ -135,9 +184,9 @@ impl Checkpoint {
 
     /// Reads and verifies a checkpoint.
     pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+        let bytes = std::fs::read(path).map_err(|cause| CheckpointError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Self::from_bytes(&bytes, path)
     }
@@ -162,6 +211,13 @@ impl Checkpoint {
         let hlen = hlen as usize;
         let header: Header = serde_json::from_slice(&body[..hlen])
             .map_err(|e| corrupt(format!("bad header: {e}")))?;
+        if header.format > FORMAT {
+            return Err(CheckpointError::NewerFormat {
+                path: path.to_path_buf(),
+                format: header.format,
+                writer: header.writer,
+            });
+        }
         let rest = &body[hlen..];
         let (m, o) = (header.model_len, header.optim_len);
         if m.checked_add(o) != Some(rest.len() as u64) {
@@ -180,7 +236,25 @@ impl Checkpoint {
             config_toml: header.config_toml,
             model: model.to_vec(),
             optim: optim.to_vec(),
+            written_by: Some(WrittenBy {
+                format: header.format,
+                writer: header.writer,
+            }),
         })
+    }
+
+    /// The config the run was made with, read as [`TrainConfig::from_stored`] reads it (older
+    /// configs get the defaults or migrations of the keys added since); `path` names the file.
+    pub fn config(&self, path: &Path) -> Result<TrainConfig, ConfigError> {
+        let by = match &self.written_by {
+            Some(w) if w.writer.is_empty() => format!(", checkpoint format {}", w.format),
+            Some(w) => format!(", checkpoint format {} written by {}", w.format, w.writer),
+            None => String::new(),
+        };
+        TrainConfig::from_stored(
+            &self.config_toml,
+            &format!("{} (stored config{by})", path.display()),
+        )
     }
 }
 
@@ -199,6 +273,7 @@ mod tests {
             config_toml: "[run]\nseed = 1\n".into(),
             model: (0..1000u32).map(|i| (i % 251) as u8).collect(),
             optim: vec![7; 300],
+            written_by: None,
         }
     }
 

@@ -473,6 +473,28 @@ impl TrainConfig {
         self.overlay_toml(&text, &path.display().to_string())
     }
 
+    /// A config stored by an earlier run (`config.toml`, a checkpoint's header): the defaults
+    /// overlaid with it, strictly, after the migrations of keys added since it was written —
+    /// a key it lacks gets its documented default, except:
+    ///
+    /// - `model.rpn_pre_nms_top_n_train` (added with the other tunable thresholds): before
+    ///   it existed the RPN kept `model.rpn_post_nms_top_n_train` proposals before NMS in
+    ///   training, so a stored config without it gets that value, not the default 2000.
+    pub fn from_stored(text: &str, source: &str) -> Result<Self, ConfigError> {
+        let mut cfg = Self::default().overlay_toml(text, source)?;
+        let stored: toml::Table = toml::from_str(text).unwrap_or_default();
+        let has = |section: &str, key: &str| {
+            stored
+                .get(section)
+                .and_then(Value::as_table)
+                .is_some_and(|t| t.contains_key(key))
+        };
+        if !has("model", "rpn_pre_nms_top_n_train") {
+            cfg.model.rpn_pre_nms_top_n_train = cfg.model.rpn_post_nms_top_n_train.max(1);
+        }
+        Ok(cfg)
+    }
+
     /// Applies one `key=value` assignment (`value` is TOML; a bare word is a string).
     pub fn set(&self, assignment: &str) -> Result<Self, ConfigError> {
         let source = format!("--set {assignment}");

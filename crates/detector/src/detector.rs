@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use burn::prelude::*;
 use cornell_data::augment::TestTransform;
 use grasp_geom::{AxisBox, Point, Similarity};
@@ -96,12 +96,7 @@ impl Detector {
     /// The network of a checkpoint already read; `path` names it in errors and in
     /// [`Detector::source`].
     pub fn from_checkpoint(ck: &Checkpoint, path: &Path, device: Option<&str>) -> Result<Self> {
-        let config = TrainConfig::default()
-            .overlay_toml(
-                &ck.config_toml,
-                &format!("{} (stored config)", path.display()),
-            )
-            .with_context(|| format!("{}: the stored config", path.display()))?;
+        let config = ck.config(path)?;
         let kind = match device {
             Some(name) => name.parse().map_err(anyhow::Error::msg)?,
             None => config.run.device,

@@ -124,7 +124,7 @@ pub fn checkpoint_weights(path: &Path) -> Result<(Vec<f32>, TrainConfig)> {
         }
     }
     let ck = Checkpoint::read(path)?;
-    let cfg = TrainConfig::default().overlay_toml(&ck.config_toml, &path.display().to_string())?;
+    let cfg = ck.config(path)?;
     let device = Device::flex();
     let model = load_model_bytes(init_model(&cfg, &device, &device, None), &ck.model, path)?;
     let mut v = Values(Vec::new(), None);

@@ -40,6 +40,7 @@ fn checkpoint_round_trip_detects_the_same_grasps_in_original_pixels() {
         config_toml: cfg.to_toml(),
         model: fresh.weights().unwrap(),
         optim: Vec::new(),
+        written_by: None,
     }
     .write(&dir.path().join("last.ckpt"))
     .unwrap();
@@ -145,6 +146,7 @@ fn bad_inputs_are_errors_naming_what_is_wrong() {
         config_toml: cfg.to_toml(),
         model: det.weights().unwrap(),
         optim: Vec::new(),
+        written_by: None,
     }
     .write(&dir.path().join("last.ckpt"))
     .unwrap();

@@ -77,7 +77,8 @@ pub fn train_fold(cfg: &TrainConfig, dir: &Path, quiet: bool) -> Result<f64> {
     if resume {
         let stored = std::fs::read_to_string(dir.join("config.toml"))
             .with_context(|| format!("reading {}/config.toml", dir.display()))?;
-        if stored != cfg.to_toml() {
+        let stored = TrainConfig::from_stored(&stored, &format!("{}/config.toml", dir.display()))?;
+        if stored != *cfg {
             bail!(
                 "{} holds a run with another config; use another --out, or move that run aside",
                 dir.display()

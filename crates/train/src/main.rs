@@ -64,7 +64,10 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
                 path.display()
             );
         }
-        return Ok(TrainConfig::default().overlay_toml(&text, &path.display().to_string())?);
+        return Ok(TrainConfig::from_stored(
+            &text,
+            &path.display().to_string(),
+        )?);
     }
     cli.config.resolve(|cfg| {
         if let Some(f) = cli.fold {

@@ -66,13 +66,20 @@ pub fn learning_rate(cfg: &TrainConfig, epoch: usize) -> f64 {
     cfg.optim.lr * cfg.optim.lr_gamma.powi(k as i32)
 }
 
-struct Metrics(std::fs::File);
+/// `metrics.jsonl`, appended one JSON record a line. Opened for each record, so that the
+/// run holds nothing open for writing between its writes.
+struct Metrics(PathBuf);
 
 impl Metrics {
+    /// Appends one record as ONE write of the whole line, so a full disk or a kill leaves at
+    /// most one cut line at the end (which a resume drops).
     fn log(&mut self, v: serde_json::Value) -> Result<()> {
-        writeln!(self.0, "{v}")?;
-        self.0.flush()?;
-        Ok(())
+        let line = format!("{v}\n");
+        FsOpen::new()
+            .append(true)
+            .open(&self.0)
+            .and_then(|mut f| f.write_all(line.as_bytes()))
+            .with_context(|| format!("appending to {}", self.0.display()))
     }
 }
 
@@ -107,12 +114,18 @@ fn drop_metrics_after(path: &Path, global_step: usize) -> Result<()> {
 /// The checkpoint `--resume` falls back to when `last.ckpt` is corrupt or missing.
 pub const PREVIOUS: &str = "prev.ckpt";
 
-/// The checkpoint to resume from: `last.ckpt`, or — when it is missing, corrupt or was made
-/// with another config — `prev.ckpt`, saying so on stderr.
-pub fn resume_checkpoint(dir: &Path, resolved: &str, quiet: bool) -> Result<(Checkpoint, PathBuf)> {
+/// The checkpoint to resume `cfg` from: `last.ckpt`, or — when it is missing, corrupt or was
+/// made with another config — `prev.ckpt`, saying so on stderr.
+pub fn resume_checkpoint(
+    dir: &Path,
+    cfg: &TrainConfig,
+    quiet: bool,
+) -> Result<(Checkpoint, PathBuf)> {
     let usable = |path: &Path| -> Result<Checkpoint> {
         let ck = Checkpoint::read(path)?;
-        if ck.config_toml != resolved {
+        // Compared as configs, not as text: a checkpoint of an older r2grasp, whose config
+        // lacks keys added since, resumes with what those keys meant then.
+        if ck.config(path)? != *cfg {
             bail!(
                 "{}: was made with a different config; resume with the run's own config.toml",
                 path.display()
@@ -302,7 +315,7 @@ impl<'a> Session<'a> {
                 .with_context(|| format!("truncating {}/metrics.jsonl", dir.display()))?;
         }
         if resume && !no_checkpoint_yet {
-            let (ck, used) = resume_checkpoint(dir, &resolved, opts.quiet)?;
+            let (ck, used) = resume_checkpoint(dir, cfg, opts.quiet)?;
             model = load_model_bytes(model, &ck.model, &used)?;
             optim = optim
                 .from_bytes(Bytes::from_bytes_vec(ck.optim))
@@ -322,13 +335,13 @@ impl<'a> Session<'a> {
             std::fs::write(dir.join("config.toml"), &resolved)
                 .with_context(|| format!("writing {}/config.toml", dir.display()))?;
         }
-        let metrics = Metrics(
-            FsOpen::new()
-                .create(true)
-                .append(true)
-                .open(dir.join("metrics.jsonl"))
-                .with_context(|| format!("opening {}/metrics.jsonl", dir.display()))?,
-        );
+        let metrics_path = dir.join("metrics.jsonl");
+        FsOpen::new()
+            .create(true)
+            .append(true)
+            .open(&metrics_path)
+            .with_context(|| format!("opening {}", metrics_path.display()))?;
+        let metrics = Metrics(metrics_path);
         let data = FoldData::new(cfg)?;
         if !opts.quiet {
             for w in &data.warnings {
@@ -385,6 +398,7 @@ impl<'a> Session<'a> {
             config_toml: self.resolved.clone(),
             model: model_bytes(model)?,
             optim: optim_bytes,
+            written_by: None,
         };
         let previous = (path == self.last().as_path()).then(|| self.opts.out_dir.join(PREVIOUS));
         ck.write_with_previous(path, previous.as_deref())

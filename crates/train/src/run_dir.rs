@@ -13,7 +13,7 @@
 //!   renames, so a reader always opens a whole one.
 
 use std::fs::{File, OpenOptions, TryLockError};
-use std::io::{Read, Seek, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -65,13 +65,16 @@ impl RunLock {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating the run directory {}", dir.display()))?;
         let path = dir.join(LOCK_FILE);
-        let mut file = OpenOptions::new()
-            .read(true)
+        // Held through a read-only descriptor (a file lock needs none other), so that between
+        // its writes a run keeps nothing open for writing: a disk can be remounted read-only
+        // under a running training, which then stops at its next write.
+        OpenOptions::new()
             .write(true)
             .create(true)
             .truncate(false)
             .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
+            .with_context(|| format!("creating {}", path.display()))?;
+        let mut file = File::open(&path).with_context(|| format!("opening {}", path.display()))?;
         match file.try_lock() {
             Ok(()) => {}
             Err(TryLockError::WouldBlock) => {
@@ -91,11 +94,7 @@ impl RunLock {
             .duration_since(UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
         let record = format!("pid {}\nstarted {started}\n", std::process::id());
-        file.set_len(0)
-            .and_then(|()| file.rewind())
-            .and_then(|()| file.write_all(record.as_bytes()))
-            .and_then(|()| file.flush())
-            .with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(&path, record).with_context(|| format!("writing {}", path.display()))?;
         Ok(RunLock { _file: file, path })
     }
 
