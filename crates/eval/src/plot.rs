@@ -55,12 +55,22 @@ pub fn read_metrics(path: &Path) -> Result<RunCurves> {
         accuracy: None,
     };
     let mut acc = Vec::new();
-    for (i, line) in text.lines().enumerate() {
+    // A run training right now may be appending its last line: an unfinished last line (no
+    // newline yet) that does not parse is left for the next read.
+    let lines: Vec<&str> = text.lines().collect();
+    let unfinished = !text.is_empty() && !text.ends_with('\n');
+    for (i, line) in lines.iter().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
-        let v: serde_json::Value = serde_json::from_str(line)
-            .with_context(|| format!("{}:{}: not a JSON object", path.display(), i + 1))?;
+        let v: serde_json::Value = match serde_json::from_str(line) {
+            Ok(v) => v,
+            Err(_) if unfinished && i + 1 == lines.len() => break,
+            Err(e) => {
+                return Err(e)
+                    .with_context(|| format!("{}:{}: not a JSON object", path.display(), i + 1));
+            }
+        };
         let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
         match v.get("kind").and_then(|k| k.as_str()) {
             Some("step") => {
@@ -342,6 +352,14 @@ mod tests {
         assert_eq!(img.dimensions(), (1200, 460));
         // The loss curve's colour appears in the picture.
         assert!(img.pixels().any(|p| p.0 == LOSS_KEYS[1].1));
+        // A line still being appended by a training run (no newline yet) is left for later;
+        // the same text as a finished line is an error naming it.
+        let whole = r#"{"kind":"step","global_step":0,"loss":2.0}"#;
+        std::fs::write(&p, format!("{whole}\n{{\"kind\":\"st")).unwrap();
+        assert_eq!(read_metrics(&p).unwrap().losses[0].points, vec![(0.0, 2.0)]);
+        std::fs::write(&p, format!("{whole}\n{{\"kind\":\"st\n")).unwrap();
+        let e = format!("{:#}", read_metrics(&p).unwrap_err());
+        assert!(e.contains("metrics.jsonl:2: not a JSON object"), "{e}");
         std::fs::write(&p, "{\"kind\":\"step\"}\nnot json\n").unwrap();
         let e = format!("{:#}", read_metrics(&p).unwrap_err());
         assert!(
