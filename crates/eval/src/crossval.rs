@@ -16,7 +16,7 @@ use serde_json::json;
 use train::run::{RunOptions, run};
 use train::run_dir::Start;
 
-use crate::runner::evaluate;
+use crate::runner::{EvalImages, evaluate};
 use crate::score::Protocol;
 use crate::write_atomic;
 
@@ -110,7 +110,7 @@ pub fn evaluate_fold(
     if let Some(on) = nms {
         detector.set_inclined_nms(on);
     }
-    let e = evaluate(&detector, cfg, protocol, 1)?;
+    let e = evaluate(&detector, cfg, EvalImages::FoldTest, protocol, 1)?;
     let suffix = match nms {
         None => String::new(),
         Some(true) => "-nms-on".into(),

@@ -3,11 +3,14 @@
 //! - [`predictions`]: the predictions file (original image pixels, documented convention);
 //! - [`score`]: the rectangle metric over a dataset, the paper's protocol and the variants
 //!   found in public code;
-//! - [`runner`]: a trained run on its fold's test images: predictions, results, fps;
+//! - [`runner`]: a trained run on its fold's test images (or a whole dataset): predictions,
+//!   results, fps;
+//! - [`batch`]: detection over many images into one predictions file, overlays on request;
 //! - [`render`]: overlays like the paper's Fig. 3 and contact sheets of right and wrong;
 //! - [`plot`]: training / validation curves from `metrics.jsonl` as a PNG;
 //! - [`crossval`]: five folds through the train crate's library, and the Table 1 ablation.
 
+pub mod batch;
 pub mod crossval;
 pub mod plot;
 pub mod predictions;

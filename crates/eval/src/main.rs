@@ -12,7 +12,7 @@ use detector::{Detector, Which};
 use eval::crossval::{Table1Options, cross_validate, reproduce_table1};
 use eval::predictions::{PredictedGrasp, Predictions};
 use eval::render::{GalleryOptions, gallery, overlay};
-use eval::runner::evaluate;
+use eval::runner::{EvalImages, evaluate};
 use eval::score::{Protocol, Scope, ScoreReport, protocols_table, score};
 use eval::{plot, write_atomic};
 use serde_json::json;
@@ -107,6 +107,13 @@ struct RunArgs {
     /// Another split than the run's (`image` or `object`).
     #[arg(long)]
     split: Option<SplitKind>,
+    /// Another dataset than the run's (a Cornell-format folder): its fold's test images, or
+    /// every image with --all.
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Every image of the dataset, not one fold's test images.
+    #[arg(long, conflicts_with_all = ["fold", "split"])]
+    all: bool,
     /// Use last.ckpt even when best.ckpt exists.
     #[arg(long)]
     last: bool,
@@ -134,13 +141,24 @@ struct DetectArgs {
     /// Run directory or .ckpt file.
     #[arg(long)]
     checkpoint: PathBuf,
-    /// The image (PNG).
-    #[arg(long)]
-    image: PathBuf,
-    /// Draw the grasps into this PNG.
-    #[arg(long)]
+    /// One image (PNG or JPEG): its grasps printed as JSON.
+    #[arg(long, required_unless_present = "images", conflicts_with = "images")]
+    image: Option<PathBuf>,
+    /// Images and folders (searched recursively for .png, .jpg, .jpeg): every image's grasps
+    /// into --predictions, in the format `eval score` reads (ids: Cornell's pcdNNNN, else the
+    /// file stem), with a progress bar.
+    #[arg(long, num_args = 1.., requires = "predictions")]
+    images: Vec<PathBuf>,
+    /// The predictions JSON to write (with --images; replaced if it exists).
+    #[arg(long, requires = "images")]
+    predictions: Option<PathBuf>,
+    /// With --images: an overlay per image in this folder, OVERLAYS/ID.png.
+    #[arg(long, requires = "images")]
+    overlays: Option<PathBuf>,
+    /// With --image: draw the grasps into this PNG.
+    #[arg(long, conflicts_with = "images")]
     out: Option<PathBuf>,
-    /// Grasps to print and draw (1 = the single-grasp answer).
+    /// Grasps to print, keep and draw per image (1 = the single-grasp answer).
     #[arg(long, default_value_t = 1)]
     top: usize,
     /// Compute device (default: the run's).
@@ -350,6 +368,8 @@ fn run_command(args: RunArgs) -> Result<()> {
         checkpoint,
         fold,
         split,
+        dataset,
+        all,
         last,
         device,
         protocol,
@@ -366,8 +386,16 @@ fn run_command(args: RunArgs) -> Result<()> {
     if let Some(s) = split {
         cfg.data.split = s;
     }
+    if let Some(d) = dataset {
+        cfg.data.dataset = d.display().to_string();
+    }
     cfg.validate()?;
-    let e = evaluate(&detector, &cfg, &protocol.protocol(), warmup)?;
+    let images = if all {
+        EvalImages::All
+    } else {
+        EvalImages::FoldTest
+    };
+    let e = evaluate(&detector, &cfg, images, &protocol.protocol(), warmup)?;
     let dir = out.unwrap_or_else(|| {
         if checkpoint.is_dir() {
             checkpoint.clone()
@@ -414,11 +442,33 @@ fn detect_command(args: DetectArgs) -> Result<()> {
     let DetectArgs {
         checkpoint,
         image,
+        images,
+        predictions,
+        overlays,
         out,
         top,
         device,
     } = args;
     let detector = Detector::load(&checkpoint, Which::BestOrLast, device.as_deref())?;
+    let Some(image) = image else {
+        let files = eval::batch::image_files(&images)?;
+        let opts = eval::batch::BatchOptions {
+            keep: Some(top),
+            draw: top,
+            overlays: overlays.clone(),
+            progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        };
+        let preds = eval::batch::detect_images(&detector, &files, &opts)?;
+        let path = predictions.expect("clap requires --predictions with --images");
+        preds
+            .write(&path)
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("{} images: predictions {}", files.len(), path.display());
+        if let Some(o) = overlays {
+            println!("overlays: {}/", o.display());
+        }
+        return Ok(());
+    };
     let img = cornell_data::load_rgb(&image)?;
     let grasps = detector.detect(&img)?;
     let shown: Vec<PredictedGrasp> = grasps

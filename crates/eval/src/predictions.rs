@@ -64,7 +64,8 @@ impl PredictedGrasp {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ImagePredictions {
-    /// Image id, e.g. `pcd0100`.
+    /// Image id: `pcd0100` for a Cornell image (what `eval score` matches), any other
+    /// non-empty name (a camera frame's file stem, say) otherwise.
     pub id: String,
     /// Grasps in any order.
     pub grasps: Vec<PredictedGrasp>,
@@ -142,8 +143,10 @@ impl Predictions {
                 id: img.id.clone(),
                 message,
             };
-            if img.id.parse::<cornell_data::ImageId>().is_err() {
-                return Err(invalid("the id is not of the form pcdNNNN".into()));
+            // Any name (images of one's own camera have no Cornell id); `eval score` matches
+            // ids against a dataset and names the ones it does not hold.
+            if img.id.trim().is_empty() {
+                return Err(invalid("the id is empty".into()));
             }
             if !seen.insert(img.id.as_str()) {
                 return Err(invalid("the id appears twice".into()));
@@ -214,14 +217,12 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("unknown field `extra`"), "{e}");
-        let bad_id = OK.replace("pcd0101", "image7");
-        let e = Predictions::parse(&bad_id, "p.json")
+        // Any id reads (camera frames); an empty one does not.
+        assert!(Predictions::parse(&OK.replace("pcd0101", "frame_07"), "p.json").is_ok());
+        let e = Predictions::parse(&OK.replace("pcd0101", " "), "p.json")
             .unwrap_err()
             .to_string();
-        assert_eq!(
-            e,
-            "p.json: image entry 1 (image7): the id is not of the form pcdNNNN"
-        );
+        assert_eq!(e, "p.json: image entry 1 ( ): the id is empty");
         let twice = OK.replace("pcd0101", "pcd0100");
         assert!(
             Predictions::parse(&twice, "p.json")

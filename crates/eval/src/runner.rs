@@ -4,10 +4,9 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use cornell_data::ImageId;
 use detector::Detector;
 use detector::config::TrainConfig;
-use detector::fold::Fold;
+use detector::fold::{Fold, dataset_dir};
 use r2cnn_model::backend::threads;
 use serde::Serialize;
 use serde_json::json;
@@ -78,25 +77,54 @@ pub struct Evaluation {
     pub scope: String,
 }
 
-/// Evaluates `detector` on the test images of the fold `config` describes (its split, fold,
-/// seed and dataset; `config` is usually the detector's own with `--fold/--split`
-/// overrides). `warmup` untimed passes run on the first image.
+/// Which images [`evaluate`] scores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EvalImages {
+    /// The test images of the fold the config describes.
+    #[default]
+    FoldTest,
+    /// Every image of the config's dataset (a dataset the run was not trained on, say).
+    All,
+}
+
+/// Evaluates `detector` on the images of `config`'s dataset that `which` says: the test
+/// images of the fold `config` describes (its split, fold and seed) or all of them.
+/// `config` is usually the detector's own with `--fold/--split/--dataset` overrides.
+/// `warmup` untimed passes run on the first image.
 pub fn evaluate(
     detector: &Detector,
     config: &TrainConfig,
+    which: EvalImages,
     protocol: &Protocol,
     warmup: usize,
 ) -> Result<Evaluation> {
-    let fold = Fold::open(config)?;
-    let scope = format!(
-        "fold {} ({}-wise) test",
-        config.data.fold, config.data.split
-    );
-    let ids: Vec<ImageId> = fold.test.clone();
+    let (dataset, ids, scope) = match which {
+        EvalImages::FoldTest => {
+            let fold = Fold::open(config)?;
+            let scope = format!(
+                "fold {} ({}-wise) test",
+                config.data.fold, config.data.split
+            );
+            (fold.dataset, fold.test, scope)
+        }
+        EvalImages::All => {
+            let dataset = cornell_data::CornellDataset::open(
+                &dataset_dir(&config.data.dataset),
+                &cornell_data::OpenOptions {
+                    min_image_size: config.data.crop,
+                    z_file: None,
+                },
+            )?;
+            let ids = dataset.ids();
+            let scope = format!("all {} images", ids.len());
+            (dataset, ids, scope)
+        }
+    };
+    let fold_dataset = dataset;
     let mut images = Vec::with_capacity(ids.len());
     let mut times = Vec::with_capacity(ids.len());
     for (k, id) in ids.iter().enumerate() {
-        let sample = fold.dataset.get(*id)?;
+        let sample = fold_dataset.get(*id)?;
         let image = sample
             .load_image()
             .with_context(|| format!("loading {id}"))?;
@@ -153,7 +181,7 @@ pub fn evaluate(
         images,
     };
     let report = score(
-        &fold.dataset,
+        &fold_dataset,
         &Scope::Images(scope.clone(), ids),
         &predictions,
         "(the run's predictions)",

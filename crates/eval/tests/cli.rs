@@ -172,6 +172,107 @@ fn run_detect_gallery_and_plot_on_a_trained_run() {
     assert!(v["grasps"].as_array().unwrap().len() <= 3);
     assert_eq!(image::image_dimensions(&overlay).unwrap(), (640, 480));
 
+    // Batch detection: a folder (recursive) and a JPEG file given as such, one predictions
+    // file `score` reads, an overlay per image.
+    let jpeg = dir.path().join("camera_frame.jpg");
+    image::open(&img).unwrap().to_rgb8().save(&jpeg).unwrap();
+    let batch = dir.path().join("batch.json");
+    let overlays = dir.path().join("overlays");
+    let folder = cornell_data::embedded_dataset_dir().join("01");
+    let (ok, out, err) = eval(&[
+        "detect",
+        "--checkpoint",
+        r,
+        "--images",
+        folder.to_str().unwrap(),
+        jpeg.to_str().unwrap(),
+        "--predictions",
+        batch.to_str().unwrap(),
+        "--overlays",
+        overlays.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    // Folder 01 of the embedded data holds all 40 images, pcd0100..pcd0139; then the JPEG.
+    assert!(out.contains("41 images: predictions "), "{out}");
+    let b = eval::predictions::Predictions::read(&batch).unwrap();
+    let ids: Vec<&str> = b.images.iter().map(|i| i.id.as_str()).collect();
+    let mut want: Vec<String> = (100..140).map(|n| format!("pcd0{n}")).collect();
+    want.push("camera_frame".into());
+    assert_eq!(ids, want);
+    assert!(b.images.iter().all(|i| i.grasps.len() <= 1));
+    for id in &ids {
+        assert_eq!(
+            image::image_dimensions(overlays.join(format!("{id}.png"))).unwrap(),
+            (640, 480)
+        );
+    }
+    // The same network on the same image gives the same top grasp alone or in a batch.
+    let single = v["grasps"][0]["score"].as_f64();
+    assert_eq!(b.images[0].grasps.first().map(|g| g.score), single);
+    // The Cornell ids score (the JPEG's id is not in the dataset: an error naming it).
+    let cornell_only = dir.path().join("cornell.json");
+    eval::predictions::Predictions {
+        meta: None,
+        images: b.images[..40].to_vec(),
+    }
+    .write(&cornell_only)
+    .unwrap();
+    let (ok, out, err) = eval(&["score", "--predictions", cornell_only.to_str().unwrap()]);
+    assert!(ok && out.contains("/40)"), "{out}{err}");
+    let (ok, _, err) = eval(&["score", "--predictions", batch.to_str().unwrap()]);
+    assert!(!ok && err.contains("camera_frame"), "{err}");
+    // Bad input: a path that is not there, named.
+    let (ok, _, err) = eval(&[
+        "detect",
+        "--checkpoint",
+        r,
+        "--images",
+        "no/such/dir",
+        "--predictions",
+        batch.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("no/such/dir: no such image file or folder"),
+        "{err}"
+    );
+
+    // A run on a whole dataset it was not trained on (here: a synthetic one of 20 images).
+    let other = dir.path().join("other-data");
+    cornell_data::synth::write_dataset(
+        &cornell_data::synth::SynthConfig {
+            images: 20,
+            seed: 5,
+            poses_per_object: 4,
+        },
+        &other,
+    )
+    .unwrap();
+    let on_other = dir.path().join("on-other");
+    let (ok, out, err) = eval(&[
+        "run",
+        "--checkpoint",
+        r,
+        "--dataset",
+        other.to_str().unwrap(),
+        "--all",
+        "--warmup",
+        "0",
+        "--out",
+        on_other.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("all 20 images") && out.contains("/20)"),
+        "{out}"
+    );
+    assert_eq!(
+        eval::predictions::Predictions::read(&on_other.join("predictions.json"))
+            .unwrap()
+            .images
+            .len(),
+        20
+    );
+
     let sheet = dir.path().join("g.png");
     let (ok, out, err) = eval(&[
         "gallery",

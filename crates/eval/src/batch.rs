@@ -1,0 +1,208 @@
+//! Detection over many images at once (`eval detect --images`): the images a list of files
+//! and folders names, one predictions file in the format `eval score` reads, and an overlay
+//! per image on request.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use detector::Detector;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+
+use crate::predictions::{ImagePredictions, PredictedGrasp, Predictions};
+use crate::render::overlay;
+
+/// The colour-image extensions a folder is searched for.
+pub const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
+
+/// The image files `args` name: each file as given, each folder searched recursively for
+/// [`IMAGE_EXTENSIONS`] (sorted by path). Cornell's depth images (`*d.tiff`) and label
+/// files are not images here. A missing path is an error naming it.
+pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("reading the folder {}", dir.display()))?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<std::io::Result<_>>()
+            .with_context(|| format!("reading the folder {}", dir.display()))?;
+        entries.sort();
+        for p in entries {
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+            {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut files = Vec::new();
+    for a in args {
+        if a.is_dir() {
+            walk(a, &mut files)?;
+        } else if a.is_file() {
+            files.push(a.clone());
+        } else {
+            bail!("{}: no such image file or folder", a.display());
+        }
+    }
+    if files.is_empty() {
+        bail!(
+            "no images (.{}) in {}",
+            IMAGE_EXTENSIONS.join(", ."),
+            args.iter()
+                .map(|a| a.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    Ok(files)
+}
+
+/// The predictions id of an image file: Cornell's `pcdNNNNr.png` is `pcdNNNN` (what `eval
+/// score` matches against a dataset), any other name its file stem.
+pub fn image_id(path: &Path) -> String {
+    let stem = path
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    match stem.strip_suffix('r') {
+        Some(id)
+            if id.len() == 7
+                && id.starts_with("pcd")
+                && id[3..].bytes().all(|b| b.is_ascii_digit()) =>
+        {
+            id.to_string()
+        }
+        _ => stem,
+    }
+}
+
+/// What [`detect_images`] keeps and draws.
+#[derive(Debug, Clone, Default)]
+pub struct BatchOptions {
+    /// Grasps kept per image, best first (`None`: every detection).
+    pub keep: Option<usize>,
+    /// Draw this many grasps per image into `OVERLAYS/<id>.png` (with `overlays`).
+    pub draw: usize,
+    /// The overlays folder (created).
+    pub overlays: Option<PathBuf>,
+    /// A progress bar on stderr.
+    pub progress: bool,
+}
+
+/// Detects grasps on every file, in original pixels: one [`Predictions`] entry per image
+/// (`id` by [`image_id`]; two files of one id are an error naming both), provenance in
+/// `meta`, and an overlay per image on request. A file that does not decode, or is smaller
+/// than the config's crop, is an error naming it.
+pub fn detect_images(
+    detector: &Detector,
+    files: &[PathBuf],
+    opts: &BatchOptions,
+) -> Result<Predictions> {
+    let mut seen: BTreeMap<String, &Path> = BTreeMap::new();
+    for f in files {
+        if let Some(other) = seen.insert(image_id(f), f) {
+            bail!(
+                "{} and {} are both image {}: one predictions entry per image id",
+                other.display(),
+                f.display(),
+                image_id(f)
+            );
+        }
+    }
+    if let Some(dir) = &opts.overlays {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let bar = opts.progress.then(|| {
+        let b = ProgressBar::new(files.len() as u64);
+        b.set_style(
+            ProgressStyle::with_template("detect [{bar:30}] {pos}/{len} {msg} ETA {eta}")
+                .expect("template")
+                .progress_chars("=> "),
+        );
+        b
+    });
+    let mut images = Vec::with_capacity(files.len());
+    for f in files {
+        let id = image_id(f);
+        if let Some(b) = &bar {
+            b.set_message(id.clone());
+        }
+        let image = cornell_data::load_rgb(f)?;
+        let grasps = detector
+            .detect(&image)
+            .with_context(|| format!("detecting on {}", f.display()))?;
+        let kept = opts.keep.unwrap_or(grasps.len()).min(grasps.len());
+        if let Some(dir) = &opts.overlays {
+            let pairs: Vec<_> = grasps.iter().map(|g| (g.rect, g.score)).collect();
+            let path = dir.join(format!("{id}.png"));
+            overlay(&image, &pairs, opts.draw)
+                .save(&path)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+        images.push(ImagePredictions {
+            id,
+            grasps: grasps[..kept]
+                .iter()
+                .map(|g| PredictedGrasp::from_rect(&g.rect, g.score))
+                .collect(),
+        });
+        if let Some(b) = &bar {
+            b.inc(1);
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    Ok(Predictions {
+        meta: Some(json!({
+            "checkpoint": detector.source().map(|p| p.display().to_string()),
+            "inclined_nms": detector.inclined_nms(),
+            "images": files.len(),
+        })),
+        images,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids_follow_cornell_names_else_the_stem() {
+        assert_eq!(image_id(Path::new("data/01/pcd0100r.png")), "pcd0100");
+        assert_eq!(image_id(Path::new("cam/frame_0007.jpg")), "frame_0007");
+        // Not Cornell's pattern: kept whole.
+        assert_eq!(image_id(Path::new("pcd01r.png")), "pcd01r");
+        assert_eq!(image_id(Path::new("pcdabcdr.png")), "pcdabcdr");
+    }
+
+    #[test]
+    fn folders_are_searched_for_colour_images_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let sub = dir.path().join("01");
+        std::fs::create_dir(&sub).unwrap();
+        for name in ["pcd0101r.png", "pcd0101d.tiff", "pcd0101cpos.txt", "b.JPG"] {
+            std::fs::write(sub.join(name), b"x").unwrap();
+        }
+        std::fs::write(dir.path().join("a.jpeg"), b"x").unwrap();
+        let files = image_files(&[dir.path().to_path_buf()]).unwrap();
+        let names: Vec<_> = files
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["b.JPG", "pcd0101r.png", "a.jpeg"]);
+        let e = format!("{:#}", image_files(&[dir.path().join("nope")]).unwrap_err());
+        assert!(e.ends_with("nope: no such image file or folder"), "{e}");
+        let empty = tempfile::tempdir().unwrap();
+        let e = format!(
+            "{:#}",
+            image_files(&[empty.path().to_path_buf()]).unwrap_err()
+        );
+        assert!(e.starts_with("no images (.png, .jpg, .jpeg) in "), "{e}");
+    }
+}
