@@ -20,6 +20,17 @@ pub fn dataset_dir(configured: &str) -> PathBuf {
     }
 }
 
+/// Opens `data.dataset` (images smaller than the crop, `data.crop`, are refused by name).
+pub fn open_dataset(cfg: &TrainConfig) -> Result<CornellDataset> {
+    Ok(CornellDataset::open(
+        &dataset_dir(&cfg.data.dataset),
+        &OpenOptions {
+            min_image_size: cfg.data.crop,
+            z_file: None,
+        },
+    )?)
+}
+
 /// One fold of the configured dataset: which images train and which test.
 pub struct Fold {
     /// The opened dataset.
@@ -33,17 +44,10 @@ pub struct Fold {
 }
 
 impl Fold {
-    /// Opens `data.dataset` (images smaller than the crop are refused by name) and builds the
-    /// configured split (`data.split`, `data.num_folds`, `run.seed`) and fold (`data.fold`).
+    /// Opens the dataset ([`open_dataset`]) and builds the configured split (`data.split`,
+    /// `data.num_folds`, `run.seed`) and fold (`data.fold`).
     pub fn open(cfg: &TrainConfig) -> Result<Self> {
-        let dir = dataset_dir(&cfg.data.dataset);
-        let dataset = CornellDataset::open(
-            &dir,
-            &OpenOptions {
-                min_image_size: cfg.data.crop,
-                z_file: None,
-            },
-        )?;
+        let dataset = open_dataset(cfg)?;
         let split = SplitConfig {
             kind: cfg.data.split,
             num_folds: cfg.data.num_folds,

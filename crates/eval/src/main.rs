@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use cornell_data::split::{Folds, SplitConfig, SplitKind};
 use cornell_data::{CornellDataset, OpenOptions, embedded_dataset_dir};
-use detector::fold::{Fold, dataset_dir};
+use detector::fold::dataset_dir;
 use detector::{Detector, Which};
 use eval::crossval::{Table1Options, cross_validate, reproduce_table1};
 use eval::predictions::{PredictedGrasp, Predictions};
@@ -425,7 +425,7 @@ fn run_command(args: RunArgs) -> Result<()> {
         rp.display()
     );
     if want_gallery {
-        let ds = Fold::open(&cfg)?.dataset;
+        let ds = detector::fold::open_dataset(&cfg)?;
         let g = dir.join("gallery.png");
         let opts = GalleryOptions {
             crop: cfg.data.crop,

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use detector::Detector;
 use detector::config::TrainConfig;
-use detector::fold::{Fold, dataset_dir};
+use detector::fold::{Fold, open_dataset};
 use r2cnn_model::backend::threads;
 use serde::Serialize;
 use serde_json::json;
@@ -108,23 +108,16 @@ pub fn evaluate(
             (fold.dataset, fold.test, scope)
         }
         EvalImages::All => {
-            let dataset = cornell_data::CornellDataset::open(
-                &dataset_dir(&config.data.dataset),
-                &cornell_data::OpenOptions {
-                    min_image_size: config.data.crop,
-                    z_file: None,
-                },
-            )?;
+            let dataset = open_dataset(config)?;
             let ids = dataset.ids();
             let scope = format!("all {} images", ids.len());
             (dataset, ids, scope)
         }
     };
-    let fold_dataset = dataset;
     let mut images = Vec::with_capacity(ids.len());
     let mut times = Vec::with_capacity(ids.len());
     for (k, id) in ids.iter().enumerate() {
-        let sample = fold_dataset.get(*id)?;
+        let sample = dataset.get(*id)?;
         let image = sample
             .load_image()
             .with_context(|| format!("loading {id}"))?;
@@ -181,7 +174,7 @@ pub fn evaluate(
         images,
     };
     let report = score(
-        &fold_dataset,
+        &dataset,
         &Scope::Images(scope.clone(), ids),
         &predictions,
         "(the run's predictions)",
