@@ -10,8 +10,9 @@ use burn::prelude::*;
 use cornell_data::augment::TestTransform;
 use grasp_geom::{AxisBox, Point, Similarity};
 use image::RgbImage;
+use r2cnn_model::backend::{self, BackendKind};
 use r2cnn_model::input::images_to_tensor;
-use r2cnn_model::{Grasp, R2cnn, backend};
+use r2cnn_model::{Grasp, R2cnn};
 
 use crate::checkpoint::{Checkpoint, Progress};
 use crate::config::TrainConfig;
@@ -60,19 +61,26 @@ pub struct Detector {
     config: TrainConfig,
     transform: TestTransform,
     device: Device,
+    backend: BackendKind,
     source: Option<PathBuf>,
     progress: Option<Progress>,
 }
 
 impl Detector {
     /// Wraps a network built from `config` (e.g. the training loop's current one, as
-    /// `model.valid()`) on `device`.
+    /// `model.valid()`) on `device`, which belongs to the config's `run.device` backend.
     pub fn new(model: R2cnn, config: TrainConfig, device: Device) -> Self {
+        let backend = config.run.device;
+        Self::on(model, config, device, backend)
+    }
+
+    fn on(model: R2cnn, config: TrainConfig, device: Device, backend: BackendKind) -> Self {
         Detector {
             transform: config.test_transform(),
             model,
             config,
             device,
+            backend,
             source: None,
             progress: None,
         }
@@ -104,7 +112,7 @@ impl Detector {
         let device = backend::device(kind, 0).map_err(anyhow::Error::msg)?;
         let fresh = init_model(&config, &device, &device, None);
         let model = load_model_bytes(fresh, &ck.model, path)?;
-        let mut d = Self::new(model, config, device);
+        let mut d = Self::on(model, config, device, kind);
         d.source = Some(path.to_path_buf());
         d.progress = Some(ck.progress.clone());
         Ok(d)
@@ -152,6 +160,11 @@ impl Detector {
     /// The compute device.
     pub fn device(&self) -> &Device {
         &self.device
+    }
+
+    /// The backend the network runs on.
+    pub fn backend(&self) -> BackendKind {
+        self.backend
     }
 
     /// The checkpoint file the weights came from (`None` for an in-memory network).

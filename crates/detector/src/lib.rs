@@ -16,11 +16,13 @@
 //! - [`network`]: config → `R2cnnConfig`, seeded initialisation, weights as bytes in and out;
 //! - [`checkpoint`]: the checkpoint file (atomic, checksummed);
 //! - [`detector`]: [`Detector`] (checkpoint → network + test transform → grasps);
+//! - [`export`]: the network as safetensors with the PyTorch peer's key names;
 //! - [`fold`]: which images of the configured dataset a fold trains and tests on.
 
 pub mod checkpoint;
 pub mod config;
 pub mod detector;
+pub mod export;
 pub mod fold;
 pub mod network;
 

@@ -8,6 +8,7 @@
 //! - [`batch`]: detection over many images into one predictions file, overlays on request;
 //! - [`render`]: overlays like the paper's Fig. 3 and contact sheets of right and wrong;
 //! - [`plot`]: training / validation curves from `metrics.jsonl` as a PNG;
+//! - [`serve`]: the HTTP detection service (`eval serve`);
 //! - [`crossval`]: five folds through the train crate's library, and the Table 1 ablation.
 
 pub mod batch;
@@ -17,6 +18,7 @@ pub mod predictions;
 pub mod render;
 pub mod runner;
 pub mod score;
+pub mod serve;
 
 use std::io::Write;
 use std::path::Path;

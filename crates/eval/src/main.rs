@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use cornell_data::split::{Folds, SplitConfig, SplitKind};
+use cornell_data::split::SplitKind;
 use cornell_data::{CornellDataset, OpenOptions, embedded_dataset_dir};
 use detector::fold::dataset_dir;
 use detector::{Detector, Which};
@@ -62,6 +62,12 @@ enum Command {
     Crossval(CrossvalArgs),
     /// The paper's Table 1: anchor scales x inclined NMS x image-/object-wise.
     Table1(Table1Args),
+    /// An HTTP detection service over one trained model: POST /detect (a PNG/JPEG body) ->
+    /// JSON grasps, GET /health. Writes nothing; prints the address it listens on.
+    Serve(ServeArgs),
+    /// Write a trained model's weights as safetensors with the PyTorch peer's key names
+    /// (scripts/pytorch-peer loads it), its config and test transform in the metadata.
+    Export(ExportArgs),
 }
 
 /// The options of `eval score`.
@@ -164,6 +170,46 @@ struct DetectArgs {
     /// Compute device (default: the run's).
     #[arg(long)]
     device: Option<String>,
+}
+
+/// The options of `eval serve`.
+#[derive(clap::Args, Debug)]
+struct ServeArgs {
+    /// Run directory or .ckpt file.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Address to listen on (port 0: any free port, printed at start).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    listen: std::net::SocketAddr,
+    /// Detections running at once (the CPU backends use every core for one).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    concurrency: u32,
+    /// Requests waiting beyond those running; more are answered 503 at once.
+    #[arg(long, default_value_t = 8)]
+    queue: u32,
+    /// Largest request body in bytes (larger: 413).
+    #[arg(long, default_value_t = 16 << 20)]
+    max_body_bytes: usize,
+    /// Milliseconds from a request's arrival to its answer, waiting included (later: 504).
+    #[arg(long, default_value_t = 30_000, value_parser = clap::value_parser!(u64).range(1..))]
+    timeout_ms: u64,
+    /// Compute device (default: the run's).
+    #[arg(long)]
+    device: Option<String>,
+}
+
+/// The options of `eval export`.
+#[derive(clap::Args, Debug)]
+struct ExportArgs {
+    /// Run directory or .ckpt file.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// The safetensors file to write (replaced if it exists).
+    #[arg(long)]
+    out: PathBuf,
+    /// Export last.ckpt even where the run has a best.ckpt.
+    #[arg(long)]
+    last: bool,
 }
 
 /// The options of `eval gallery`.
@@ -303,6 +349,8 @@ fn dispatch(cmd: Command) -> Result<()> {
         Command::Plot(a) => plot_command(a),
         Command::Crossval(a) => crossval_command(a),
         Command::Table1(a) => table1_command(a),
+        Command::Serve(a) => serve_command(a),
+        Command::Export(a) => export_command(a),
     }
 }
 
@@ -323,18 +371,7 @@ fn score_command(args: ScoreArgs) -> Result<()> {
     let preds = Predictions::read(&predictions)?;
     let scope = match fold {
         None => Scope::All,
-        Some(f) => {
-            let folds = Folds::new(
-                &ds.ids(),
-                ds.objects(),
-                SplitConfig {
-                    kind: split.parse()?,
-                    num_folds: 5,
-                    seed,
-                },
-            )?;
-            Scope::Images(format!("fold {f} ({split}-wise) test"), folds.test_ids(f)?)
-        }
+        Some(f) => Scope::fold(&ds, split.parse()?, f, seed)?,
     };
     let name = predictions.display().to_string();
     let main = score(&ds, &scope, &preds, &name, &protocol.protocol())?;
@@ -491,6 +528,61 @@ fn detect_command(args: DetectArgs) -> Result<()> {
         write_png(&o, &overlay(&img, &pairs, top))?;
         eprintln!("overlay: {}", o.display());
     }
+    Ok(())
+}
+
+/// `eval serve`: the HTTP detection service.
+fn serve_command(args: ServeArgs) -> Result<()> {
+    let ServeArgs {
+        checkpoint,
+        listen,
+        concurrency,
+        queue,
+        max_body_bytes,
+        timeout_ms,
+        device,
+    } = args;
+    let detector = Detector::load(&checkpoint, Which::BestOrLast, device.as_deref())?;
+    let source = detector.source().map(|p| p.display().to_string());
+    let opts = eval::serve::ServeOptions {
+        listen,
+        concurrency: concurrency as usize,
+        queue: queue as usize,
+        max_body_bytes,
+        timeout: std::time::Duration::from_millis(timeout_ms),
+        ..Default::default()
+    };
+    let backend = detector.backend();
+    eval::serve::serve(detector, opts, |addr| {
+        eprintln!(
+            "serving {} on {backend}: POST /detect, GET /health",
+            source.unwrap_or_default()
+        );
+        // One line on stdout, for scripts that start the service on port 0.
+        println!("listening on http://{addr}");
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+    })
+}
+
+/// `eval export`: the weights as safetensors with the PyTorch peer's names.
+fn export_command(args: ExportArgs) -> Result<()> {
+    let which = if args.last {
+        Which::Last
+    } else {
+        Which::BestOrLast
+    };
+    let detector = Detector::load(&args.checkpoint, which, Some("flex"))?;
+    let n = detector::export::export_safetensors(&detector, &args.out)?;
+    println!(
+        "{}: {n} tensors of {} ({})",
+        args.out.display(),
+        detector
+            .source()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default(),
+        detector.config().model.backbone.torchvision_name()
+    );
     Ok(())
 }
 

@@ -243,6 +243,31 @@ pub enum Scope {
     Images(String, Vec<ImageId>),
 }
 
+impl Scope {
+    /// The test images of fold `fold` (1 to 5) of `dataset`'s five folds of `kind`, drawn
+    /// with `seed` as training draws them.
+    pub fn fold(
+        dataset: &CornellDataset,
+        kind: cornell_data::split::SplitKind,
+        fold: usize,
+        seed: u64,
+    ) -> anyhow::Result<Scope> {
+        let folds = cornell_data::split::Folds::new(
+            &dataset.ids(),
+            dataset.objects(),
+            cornell_data::split::SplitConfig {
+                kind,
+                num_folds: 5,
+                seed,
+            },
+        )?;
+        Ok(Scope::Images(
+            format!("fold {fold} ({kind}-wise) test"),
+            folds.test_ids(fold)?,
+        ))
+    }
+}
+
 /// Scores the top-1 grasp of every image in `scope` under `protocol`. `path` names the
 /// predictions file in errors.
 pub fn score(

@@ -1,49 +1,9 @@
 //! The `eval` binary end to end on the embedded data: score (with the protocols report),
 //! run, detect, gallery, plot, crossval and the tiny Table 1 reproduction.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn eval(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_eval"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
-
-/// A one-step run of the CI smoke network (object-wise fold 2).
-fn tiny_run(dir: &Path) -> PathBuf {
-    let cfg = detector::config::TrainConfig::default()
-        .overlay_file(&root().join("configs/ci-smoke.toml"))
-        .unwrap()
-        .set("run.max_steps=1")
-        .unwrap()
-        .set("data.split=object")
-        .unwrap()
-        .set("data.fold=2")
-        .unwrap();
-    let out = dir.join("run");
-    train::run::run(
-        &cfg,
-        &train::run::RunOptions {
-            out_dir: out.clone(),
-            start: train::run_dir::Start::Fresh,
-            quiet: true,
-        },
-    )
-    .unwrap();
-    out
-}
+use common::{eval, tiny_run};
 
 #[test]
 fn score_prints_accuracy_and_the_protocols_table() {
