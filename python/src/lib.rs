@@ -1,0 +1,357 @@
+//! The `r2grasp` Python module: a trained r2grasp network as `r2grasp.Detector`, with every
+//! call going straight to the Rust [`detector::Detector`] (no Python code in the hot path; the
+//! interpreter lock is released while the network runs).
+//!
+//! ```python
+//! import numpy as np, r2grasp
+//! det = r2grasp.Detector("runs/my-run")          # a run directory or a .ckpt file
+//! grasps = det.detect(rgb, top=5)                # rgb: uint8 array of shape (H, W, 3)
+//! # [{"x": 312.4, "y": 240.1, "w": 58.2, "h": 21.0, "angle_deg": 31.5, "score": 0.97}, ...]
+//! report = det.score(dataset="/data/cornell", split="object", fold=3)
+//! ```
+//!
+//! Grasps are in the image's pixels, best first, in the convention of the predictions file
+//! (`eval::predictions`): centre `x, y`, opening width `w`, jaw size `h`, `angle_deg` the
+//! opening edge's direction counter-clockwise from the image's x-axis as seen on screen.
+//! Errors raise `r2grasp.R2graspError` with the message the command-line tools print.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use detector::{Which, config::TrainConfig};
+use eval::predictions::{PredictedGrasp, Predictions};
+use eval::runner::{EvalImages, evaluate};
+use eval::score::{Protocol, Scope, score};
+use image::RgbImage;
+use numpy::{PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyException, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+pyo3::create_exception!(
+    r2grasp,
+    R2graspError,
+    PyException,
+    "An error of r2grasp (a missing or damaged checkpoint, a bad dataset, an image too small), with the message the command-line tools print."
+);
+
+/// The message `eval` and `train` print after `error: `: the causes joined by `: `.
+fn message(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(": ")
+}
+
+fn to_py(e: anyhow::Error) -> PyErr {
+    R2graspError::new_err(message(&e))
+}
+
+/// A serde value as the Python object `json.loads` makes of it.
+fn json_to_py<'py>(py: Python<'py>, v: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
+    let text = serde_json::to_string(v).map_err(|e| R2graspError::new_err(e.to_string()))?;
+    py.import("json")?.call_method1("loads", (text,))
+}
+
+fn grasp_dict<'py>(py: Python<'py>, g: &PredictedGrasp) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("x", g.x)?;
+    d.set_item("y", g.y)?;
+    d.set_item("w", g.w)?;
+    d.set_item("h", g.h)?;
+    d.set_item("angle_deg", g.angle_deg)?;
+    d.set_item("score", g.score)?;
+    Ok(d)
+}
+
+/// An RGB image from a numpy array of shape (H, W, 3) and dtype uint8 (any strides).
+fn rgb_image(obj: &Bound<'_, PyAny>) -> PyResult<RgbImage> {
+    let Ok(arr) = obj.extract::<PyReadonlyArray3<'_, u8>>() else {
+        let what = match (obj.getattr("dtype"), obj.getattr("shape")) {
+            (Ok(d), Ok(s)) => format!("an array of dtype {d} and shape {s}"),
+            _ => format!("a {}", obj.get_type().name()?),
+        };
+        return Err(PyTypeError::new_err(format!(
+            "rgb must be a numpy uint8 array of shape (H, W, 3), got {what}"
+        )));
+    };
+    let shape = arr.shape();
+    let (h, w, c) = (shape[0], shape[1], shape[2]);
+    if c != 3 || h == 0 || w == 0 {
+        return Err(PyValueError::new_err(format!(
+            "rgb must have shape (H, W, 3) with H, W > 0, got ({h}, {w}, {c})"
+        )));
+    }
+    let (Ok(wu), Ok(hu)) = (u32::try_from(w), u32::try_from(h)) else {
+        return Err(PyValueError::new_err(format!(
+            "rgb is too large: ({h}, {w}, 3)"
+        )));
+    };
+    // Row-major bytes: a C-contiguous array as it is, any other (Fortran order, views with
+    // strides) read in logical order.
+    let bytes: Vec<u8> = match arr.as_slice() {
+        Ok(s) if arr.is_c_contiguous() => s.to_vec(),
+        _ => arr.as_array().iter().copied().collect(),
+    };
+    RgbImage::from_raw(wu, hu, bytes)
+        .ok_or_else(|| PyValueError::new_err("rgb: the array's size does not match its shape"))
+}
+
+/// A trained grasp detector: the network of an r2grasp checkpoint with its test transform.
+///
+/// `Detector(path, device=None, last=False)`: `path` is a run directory (its best.ckpt, else
+/// last.ckpt; `last=True` takes last.ckpt) or a .ckpt file; `device` a backend name
+/// (`"flex"`, the default, or one this build has).
+#[pyclass(module = "r2grasp", name = "Detector", frozen)]
+struct PyDetector {
+    inner: Mutex<detector::Detector>,
+    backend: String,
+    source: Option<String>,
+    epoch: Option<usize>,
+    global_step: Option<usize>,
+    config: TrainConfig,
+}
+
+impl PyDetector {
+    fn lock(&self) -> std::sync::MutexGuard<'_, detector::Detector> {
+        self.inner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+#[pymethods]
+impl PyDetector {
+    #[new]
+    #[pyo3(signature = (path, device = None, last = false))]
+    fn new(py: Python<'_>, path: PathBuf, device: Option<String>, last: bool) -> PyResult<Self> {
+        let which = if last { Which::Last } else { Which::BestOrLast };
+        let d = py
+            .detach(|| detector::Detector::load(&path, which, device.as_deref()))
+            .map_err(to_py)?;
+        Ok(PyDetector {
+            backend: d.backend().name().to_string(),
+            source: d.source().map(|p| p.display().to_string()),
+            epoch: d.progress().map(|p| p.epoch),
+            global_step: d.progress().map(|p| p.global_step),
+            config: d.config().clone(),
+            inner: Mutex::new(d),
+        })
+    }
+
+    /// `detect(rgb, depth=None, top=1)`: grasps of one image, best first, as dicts with
+    /// `x, y, w, h, angle_deg, score` in the image's pixels. `rgb`: uint8 (H, W, 3). `top`:
+    /// how many to return (1: the single-grasp answer; `None`: all after inclined NMS).
+    #[pyo3(signature = (rgb, depth = None, top = Some(1)))]
+    fn detect<'py>(
+        &self,
+        py: Python<'py>,
+        rgb: &Bound<'py, PyAny>,
+        depth: Option<&Bound<'py, PyAny>>,
+        top: Option<usize>,
+    ) -> PyResult<Bound<'py, PyList>> {
+        if depth.is_some_and(|d| !d.is_none()) {
+            return Err(R2graspError::new_err(format!(
+                "this model takes {} input (data.input = rgb): pass no depth",
+                "RGB"
+            )));
+        }
+        if top == Some(0) {
+            return Err(PyValueError::new_err(
+                "top must be at least 1 (or None for all)",
+            ));
+        }
+        let image = rgb_image(rgb)?;
+        let grasps = py.detach(|| self.lock().detect(&image)).map_err(to_py)?;
+        let list = PyList::empty(py);
+        for g in grasps.iter().take(top.unwrap_or(usize::MAX)) {
+            list.append(grasp_dict(
+                py,
+                &PredictedGrasp::from_rect(&g.rect, g.score),
+            )?)?;
+        }
+        Ok(list)
+    }
+
+    /// `detect_file(path, top=1)`: as `detect` on a PNG or JPEG file.
+    #[pyo3(signature = (path, top = Some(1)))]
+    fn detect_file<'py>(
+        &self,
+        py: Python<'py>,
+        path: PathBuf,
+        top: Option<usize>,
+    ) -> PyResult<Bound<'py, PyList>> {
+        let arr = read_image(py, path)?;
+        self.detect(py, arr.as_any(), None, top)
+    }
+
+    /// `score(dataset=None, split=None, fold=None, all=False, angle_deg=30.0, iou=0.25)`:
+    /// the network on a Cornell dataset's fold test images (default: the fold it was trained
+    /// for, on its own dataset) or on all of them, scored with the rectangle metric (top-1,
+    /// angle strictly within `angle_deg`, Jaccard strictly above `iou`). Returns the report
+    /// `eval run` writes as results.json (`accuracy`, `correct`, `total`, `images`, …) plus
+    /// `scope`.
+    #[pyo3(signature = (dataset = None, split = None, fold = None, all = false, angle_deg = 30.0, iou = 0.25))]
+    #[allow(clippy::too_many_arguments)]
+    fn score<'py>(
+        &self,
+        py: Python<'py>,
+        dataset: Option<PathBuf>,
+        split: Option<String>,
+        fold: Option<usize>,
+        all: bool,
+        angle_deg: f64,
+        iou: f64,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let mut cfg = self.config.clone();
+        if let Some(d) = dataset {
+            cfg.data.dataset = d.display().to_string();
+        }
+        if let Some(s) = split {
+            cfg.data.split = s
+                .parse()
+                .map_err(|e: cornell_data::DataError| PyValueError::new_err(e.to_string()))?;
+        }
+        if let Some(f) = fold {
+            cfg.data.fold = f;
+        }
+        let which = if all {
+            EvalImages::All
+        } else {
+            EvalImages::FoldTest
+        };
+        let protocol = Protocol::with_thresholds(angle_deg, iou);
+        let e = py
+            .detach(|| {
+                cfg.validate()?;
+                evaluate(&self.lock(), &cfg, which, &protocol, 0)
+            })
+            .map_err(to_py)?;
+        let report = json_to_py(py, &e.report)?;
+        report.set_item("scope", e.scope)?;
+        Ok(report)
+    }
+
+    /// `export(path)`: the weights as safetensors with the PyTorch peer's key names (as
+    /// `eval export`); returns the number of tensors.
+    fn export(&self, py: Python<'_>, path: PathBuf) -> PyResult<usize> {
+        py.detach(|| detector::export::export_safetensors(&self.lock(), &path))
+            .map_err(to_py)
+    }
+
+    /// The backend the network runs on (`"flex"`, …).
+    #[getter]
+    fn backend(&self) -> &str {
+        &self.backend
+    }
+
+    /// The checkpoint file the weights came from.
+    #[getter]
+    fn source(&self) -> Option<&str> {
+        self.source.as_deref()
+    }
+
+    /// The epoch the checkpoint was written in (0-based; the one training would continue in).
+    #[getter]
+    fn epoch(&self) -> Option<usize> {
+        self.epoch
+    }
+
+    /// Training steps done when the checkpoint was written.
+    #[getter]
+    fn global_step(&self) -> Option<usize> {
+        self.global_step
+    }
+
+    /// The run config the network was trained with, as a dict of its sections.
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        json_to_py(py, &self.config)
+    }
+
+    /// Whether inclined NMS runs on the final rectangles (settable: the Table 1 ablation).
+    #[getter]
+    fn inclined_nms(&self) -> bool {
+        self.lock().inclined_nms()
+    }
+
+    #[setter]
+    fn set_inclined_nms(&self, on: bool) {
+        self.lock().set_inclined_nms(on);
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Detector({}, backend={}, backbone={})",
+            self.source.as_deref().unwrap_or("in memory"),
+            self.backend,
+            self.config.model.backbone.torchvision_name()
+        )
+    }
+}
+
+/// `score(predictions, dataset=None, split="image", fold=None, seed=0, angle_deg=30.0,
+/// iou=0.25)`: a predictions file (the format `eval detect --images` and `eval run` write)
+/// scored against a Cornell dataset (default: the embedded one), over all its images or one
+/// fold's test images; returns the report as a dict.
+#[pyfunction]
+#[pyo3(signature = (predictions, dataset = None, split = "image", fold = None, seed = 0, angle_deg = 30.0, iou = 0.25))]
+#[allow(clippy::too_many_arguments)]
+fn score_predictions<'py>(
+    py: Python<'py>,
+    predictions: PathBuf,
+    dataset: Option<PathBuf>,
+    split: &str,
+    fold: Option<usize>,
+    seed: u64,
+    angle_deg: f64,
+    iou: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let split: cornell_data::split::SplitKind = split
+        .parse()
+        .map_err(|e: cornell_data::DataError| PyValueError::new_err(e.to_string()))?;
+    let report = py
+        .detach(|| -> anyhow::Result<_> {
+            let dir = dataset.unwrap_or_else(cornell_data::embedded_dataset_dir);
+            let ds = cornell_data::CornellDataset::open(&dir, &Default::default())?;
+            let preds = Predictions::read(&predictions)?;
+            let scope = match fold {
+                None => Scope::All,
+                Some(f) => Scope::fold(&ds, split, f, seed)?,
+            };
+            let protocol = Protocol::with_thresholds(angle_deg, iou);
+            Ok(score(
+                &ds,
+                &scope,
+                &preds,
+                &predictions.display().to_string(),
+                &protocol,
+            )?)
+        })
+        .map_err(to_py)?;
+    json_to_py(py, &report)
+}
+
+/// `read_image(path)`: a PNG or JPEG file as a uint8 array of shape (H, W, 3), decoded as
+/// the command-line tools decode it.
+#[pyfunction]
+fn read_image(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, numpy::PyArray3<u8>>> {
+    let image = py
+        .detach(|| cornell_data::load_rgb(&path))
+        .map_err(|e| to_py(e.into()))?;
+    let (w, h) = image.dimensions();
+    numpy::PyArray1::from_vec(py, image.into_raw()).reshape([h as usize, w as usize, 3])
+}
+
+/// r2grasp: grasp detection with R2CNN, models trained by the r2grasp command-line tools.
+#[pymodule]
+fn r2grasp(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("R2graspError", m.py().get_type::<R2graspError>())?;
+    m.add_class::<PyDetector>()?;
+    m.add_function(wrap_pyfunction!(score_predictions, m)?)?;
+    m.add_function(wrap_pyfunction!(read_image, m)?)?;
+    // `r2grasp.score(...)` as the issue and README name it.
+    m.add("score", m.getattr("score_predictions")?)?;
+    Ok(())
+}

@@ -1,0 +1,190 @@
+"""pytest tests of the r2grasp Python package, against the command-line tools as reference.
+
+A CI smoke network (configs/ci-smoke.toml, one step of training) is trained once with the
+`train` binary; every answer of the package is compared with what `eval` prints or writes
+for the same checkpoint and image, so the package and the CLI cannot drift apart.
+
+Binaries: $BIN_DIR/train and $BIN_DIR/eval when BIN_DIR is set (CI: target/debug after the
+test build), else `cargo run --release -p NAME --`.
+"""
+
+import json
+import os
+import shlex
+import struct
+import subprocess
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import r2grasp
+
+ROOT = Path(__file__).resolve().parents[2]
+IMAGE = ROOT / "data" / "cornell-synth" / "01" / "pcd0100r.png"
+
+
+def tool(name):
+    bin_dir = os.environ.get("BIN_DIR")
+    if bin_dir:
+        return [str((ROOT / bin_dir / name) if not os.path.isabs(bin_dir) else Path(bin_dir) / name)]
+    return ["cargo", "run", "--quiet", "--release", "-p", name, "--"]
+
+
+def run(name, *args, check=True):
+    p = subprocess.run(tool(name) + [str(a) for a in args], cwd=ROOT, capture_output=True, text=True)
+    if check and p.returncode != 0:
+        raise AssertionError(f"{shlex.join(tool(name) + [str(a) for a in args])} failed:\n{p.stderr}")
+    return p
+
+
+@pytest.fixture(scope="session")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke") / "run"
+    run("train", "--config", "configs/ci-smoke.toml", "--set", "run.max_steps=1", "--out", out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def det(run_dir):
+    return r2grasp.Detector(str(run_dir))
+
+
+def cli_detect(run_dir, image, top):
+    return json.loads(run("eval", "detect", "--checkpoint", run_dir, "--image", image, "--top", top).stdout)
+
+
+def assert_same_grasps(ours, theirs):
+    assert len(ours) == len(theirs)
+    for a, b in zip(ours, theirs):
+        assert set(a) == {"x", "y", "w", "h", "angle_deg", "score"}
+        for k in a:
+            # Both print the same f64; the CLI goes through JSON, which round-trips f64 exactly.
+            assert a[k] == b[k], (k, a, b)
+
+
+def test_detect_matches_eval_detect(det, run_dir):
+    rgb = r2grasp.read_image(IMAGE)
+    assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
+    ours = det.detect(rgb, top=5)
+    cli = cli_detect(run_dir, IMAGE, 5)
+    assert len(ours) == min(5, cli["detections"])
+    assert_same_grasps(ours, cli["grasps"])
+    assert det.detect(rgb) == ours[:1]
+    assert len(det.detect(rgb, top=None)) == cli["detections"]
+    assert det.detect_file(IMAGE, top=5) == ours
+
+
+def test_any_strides_and_threads_give_the_same_answer(det):
+    rgb = r2grasp.read_image(IMAGE)
+    want = det.detect(rgb, top=3)
+    # A Fortran-ordered copy and a BGR view flipped back: not C-contiguous, same pixels.
+    assert det.detect(np.asfortranarray(rgb), top=3) == want
+    bgr = rgb[:, :, ::-1]
+    assert det.detect(bgr[:, :, ::-1], top=3) == want
+    # The interpreter lock is released while the network runs: four threads at once.
+    results = [None] * 4
+
+    def work(i):
+        results[i] = det.detect(rgb, top=3)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert results == [want] * 4
+
+
+def test_properties(det, run_dir):
+    assert det.backend == "flex"
+    assert Path(det.source) == run_dir / "last.ckpt"
+    assert det.global_step == 1
+    cfg = det.config
+    assert cfg["model"]["backbone"] == "resnet18"
+    assert cfg["model"]["hidden"] == 32  # configs/ci-smoke.toml
+    assert cfg["run"]["max_steps"] == 1
+    assert "Detector(" in repr(det) and "resnet18" in repr(det)
+    assert det.inclined_nms is True
+
+
+def test_errors_are_exceptions_with_the_cli_messages(det, tmp_path):
+    missing = tmp_path / "no-such-run"
+    cli = run("eval", "detect", "--checkpoint", missing, "--image", IMAGE, check=False)
+    assert cli.returncode != 0
+    with pytest.raises(r2grasp.R2graspError) as e:
+        r2grasp.Detector(str(missing))
+    assert cli.stderr.strip() == f"error: {e.value}"
+
+    bad = tmp_path / "bad.ckpt"
+    bad.write_bytes(b"not a checkpoint at all")
+    cli = run("eval", "detect", "--checkpoint", bad, "--image", IMAGE, check=False)
+    with pytest.raises(r2grasp.R2graspError) as e:
+        r2grasp.Detector(bad)
+    assert cli.stderr.strip() == f"error: {e.value}"
+
+    with pytest.raises(TypeError, match=r"uint8 array of shape \(H, W, 3\), got an array of dtype float32"):
+        det.detect(np.zeros((480, 640, 3), np.float32))
+    with pytest.raises(TypeError, match="got a list"):
+        det.detect([[1, 2, 3]])
+    with pytest.raises(ValueError, match=r"shape \(H, W, 3\) with H, W > 0, got \(480, 640, 4\)"):
+        det.detect(np.zeros((480, 640, 4), np.uint8))
+    with pytest.raises(r2grasp.R2graspError, match="takes RGB input"):
+        det.detect(np.zeros((480, 640, 3), np.uint8), depth=np.zeros((480, 640), np.float32))
+    with pytest.raises(ValueError, match="top must be at least 1"):
+        det.detect(np.zeros((480, 640, 3), np.uint8), top=0)
+    # An image smaller than the model's crop: the CLI's message, from the same code.
+    small = np.zeros((100, 100, 3), np.uint8)
+    with pytest.raises(r2grasp.R2graspError, match="100x100"):
+        det.detect(small)
+    with pytest.raises(r2grasp.R2graspError, match="no-such.png"):
+        r2grasp.read_image(tmp_path / "no-such.png")
+
+
+def test_score_matches_eval_run(det, run_dir, tmp_path):
+    out = tmp_path / "eval"
+    run("eval", "run", "--checkpoint", run_dir, "--out", out)
+    cli = json.loads((out / "results.json").read_text())
+    ours = det.score()
+    for k in ("accuracy", "correct", "total", "missing", "no_grasps", "images", "protocol"):
+        assert ours[k] == cli[k], k
+    assert ours["scope"] == "fold 1 (image-wise) test"
+    everything = det.score(all=True)
+    assert everything["total"] == 40 and everything["scope"] == "all 40 images"
+    # The predictions file eval run wrote, scored by the package as `eval score` does.
+    s = r2grasp.score(out / "predictions.json", fold=1)
+    scored = tmp_path / "scored.json"
+    cli_score = run("eval", "score", "--predictions", out / "predictions.json", "--fold", "1", "--out", scored)
+    assert f"({s['correct']}/{s['total']})" in cli_score.stdout
+    assert s == json.loads(scored.read_text())
+    with pytest.raises(ValueError, match="unknown split `diagonal`"):
+        det.score(split="diagonal")
+    with pytest.raises(r2grasp.R2graspError, match="no-such-dataset"):
+        det.score(dataset=tmp_path / "no-such-dataset")
+
+
+def read_safetensors(path):
+    """(header dict, tensor bytes) of a safetensors file."""
+    raw = Path(path).read_bytes()
+    (size,) = struct.unpack("<Q", raw[:8])
+    return json.loads(raw[8 : 8 + size]), raw[8 + size :]
+
+
+def test_export_matches_eval_export(det, run_dir, tmp_path):
+    ours, theirs = tmp_path / "py.safetensors", tmp_path / "cli.safetensors"
+    n = det.export(ours)
+    run("eval", "export", "--checkpoint", run_dir, "--out", theirs)
+    header, data = read_safetensors(ours)
+    cli_header, cli_data = read_safetensors(theirs)
+    # The same file but for the order of the header's keys (a hash map on the Rust side).
+    assert header == cli_header and data == cli_data
+    meta = header.pop("__metadata__")
+    assert meta["format"] == "r2grasp-torch/1"
+    assert json.loads(meta["model"])["backbone"] == "resnet18"
+    assert len(header) == n
+    # torchvision's names (scripts/pytorch-peer loads them); Linear weights as [out, in].
+    assert header["backbone.layer2.0.downsample.0.weight"]["shape"] == [128, 64, 1, 1]
+    assert "rpn_head.conv.0.0.weight" in header
+    fc1 = [k for k in header if k.startswith("roi_heads.") and k.endswith("fc1.weight")]
+    assert len(fc1) == 1 and header[fc1[0]]["shape"][0] == 32
