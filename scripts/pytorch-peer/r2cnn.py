@@ -2,7 +2,7 @@
 losses and decoding as the Rust crate `r2cnn-model` (crates/r2cnn-model/src/), for side-by-side
 benchmarks. Each piece names the Rust file it mirrors.
 
-torchvision pieces used: resnet50 (conv1 .. layer3) with ops.misc.FrozenBatchNorm2d,
+torchvision pieces used: resnet18/34/50/101 (conv1 .. layer3) with ops.misc.FrozenBatchNorm2d,
 detection.rpn.RPNHead, detection._utils.BoxCoder and BalancedPositiveNegativeSampler,
 ops.box_iou / nms / clip_boxes_to_image / roi_align. Written here: anchors (cell-centred, as
 ours), the IoU matcher (ours), proposal selection, the RoI head, the losses, rotated box
@@ -12,9 +12,10 @@ code; tensors entering the network are float32.
 
 import json
 import math
+import os
 import struct
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -33,11 +34,17 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 BBOX_XFORM_CLIP = math.log(1000.0 / 16)
 
 
+BACKBONES = ("resnet18", "resnet34", "resnet50", "resnet101")
+
+
 @dataclass
 class R2cnnConfig:
     """Defaults = R2cnnConfig::new() in model.rs (the paper's)."""
 
-    trainable_layers: int = 2  # backbone/mod.rs: layer2 + layer3 train
+    # backbone/mod.rs ResNetC4Config
+    backbone: str = "resnet50"  # ResNetDepth::torchvision_name
+    norm_groups: int = 0  # 0 = FrozenBatchNorm2d everywhere (the only kind the peer builds)
+    trainable_layers: int = 2  # layer2 + layer3 train
     # anchors.rs
     scales: tuple = (4.0, 8.0, 16.0, 32.0)
     ratios: tuple = (0.5, 1.0, 2.0)  # h / w
@@ -81,6 +88,11 @@ class R2cnnConfig:
     def anchors_per_cell(self):
         return len(self.scales) * len(self.ratios)
 
+    @property
+    def c4_channels(self):
+        """ResNetDepth::c4_channels: 256 for the basic-block nets, 1024 for the bottlenecks."""
+        return c4_channels(self.backbone)
+
 
 def images_to_tensor(images):
     """uint8 [H, W, 3] arrays -> normalised float32 [N, 3, H, W] (input.rs; same f32 ops)."""
@@ -93,12 +105,32 @@ def images_to_tensor(images):
 # ---------------------------------------------------------------- backbone/mod.rs
 
 
-def resnet_c4(trainable_layers=2):
-    """torchvision ResNet-50 conv1 .. layer3 (stride 16, 1024 channels), FrozenBatchNorm2d
-    everywhere. Convolutions get PyTorch's default init (kaiming-uniform, bound 1/sqrt(fan_in)),
-    which is Burn's Conv2dConfig default and so what the Rust model starts from; torchvision's
-    own ResNet init (kaiming-normal, fan-out) is replaced."""
-    r = torchvision.models.resnet50(weights=None, norm_layer=FrozenBatchNorm2d)
+def c4_channels(backbone):
+    if backbone not in BACKBONES:
+        raise ValueError(f"unknown backbone {backbone!r}: expected one of {', '.join(BACKBONES)}")
+    return 256 if backbone in ("resnet18", "resnet34") else 1024
+
+
+def resnet_c4(trainable_layers=2, backbone="resnet50", norm_groups=0):
+    """torchvision ResNet-18/34/50/101 conv1 .. layer3 (stride 16; 256 channels for the
+    basic-block nets, 1024 for the bottleneck ones), FrozenBatchNorm2d everywhere (eps 1e-5,
+    as backbone::Norm). Convolutions get PyTorch's default init (kaiming-uniform, bound
+    1/sqrt(fan_in)), which is Burn's Conv2dConfig default and so what the Rust model starts
+    from; torchvision's own ResNet init (kaiming-normal, fan-out) is replaced.
+
+    Block layout as backbone/mod.rs: a downsample branch (1x1 conv + norm, torchvision's
+    `downsample.0` / `.1`) where the stride or the channel count changes, so resnet18/34 have
+    none in layer1 and resnet50/101 have one in layer1.0; bottlenecks carry the stride on the
+    3x3 conv2 (v1.5), as torchvision."""
+    c4_channels(backbone)  # validates the name
+    if norm_groups != 0:
+        raise ValueError(
+            f"norm_groups = {norm_groups}: the peer builds frozen batch norm only (norm_groups = 0); "
+            "group norm is not mirrored here"
+        )
+    if not 0 <= trainable_layers <= 4:
+        raise ValueError(f"trainable_layers is 0..=4, got {trainable_layers}")
+    r = getattr(torchvision.models, backbone)(weights=None, norm_layer=FrozenBatchNorm2d)
     body = nn.Sequential(
         OrderedDict(
             conv1=r.conv1,
@@ -238,9 +270,12 @@ def smooth_l1_sum(diff, beta):
 class RoiHeads(nn.Module):
     def __init__(self, in_channels, cfg):
         super().__init__()
-        c = cfg.reduce_channels
+        # reduce_channels 0 = no 1x1 reduction (and no ReLU): RoIAlign on C4 itself, as
+        # RoiHeadsConfig::init (then there are no roi_heads.reduce.* keys).
+        c = cfg.reduce_channels or in_channels
         bins = sum(h * w for h, w in cfg.pooled_sizes)
-        self.reduce = nn.Conv2d(in_channels, c, 1)  # Burn default init = PyTorch default
+        # Burn default init = PyTorch default
+        self.reduce = nn.Conv2d(in_channels, c, 1) if cfg.reduce_channels else None
         self.fc1 = nn.Linear(c * bins, cfg.hidden)
         self.fc2 = nn.Linear(cfg.hidden, cfg.hidden)
         self.cls_score = nn.Linear(cfg.hidden, 2)
@@ -273,7 +308,9 @@ class RoiHeads(nn.Module):
     def forward(self, features, boxes):
         """features [N, C4, H, W], boxes: N float32 [R_i, 4] -> logits [R, 2], hbox [R, 4],
         rbox [R, 5], rows image-major."""
-        x = self.pool(F.relu(self.reduce(features)), boxes)
+        if self.reduce is not None:
+            features = F.relu(self.reduce(features))
+        x = self.pool(features, boxes)
         x = F.relu(self.fc1(x))
         x = F.relu(self.fc2(x))
         return self.cls_score(x), self.hbox_pred(x), self.rbox_pred(x)
@@ -286,8 +323,8 @@ class R2cnn(nn.Module):
     def __init__(self, cfg=None):
         super().__init__()
         self.cfg = cfg or R2cnnConfig()
-        c4 = 1024
-        self.backbone = resnet_c4(self.cfg.trainable_layers)
+        c4 = self.cfg.c4_channels
+        self.backbone = resnet_c4(self.cfg.trainable_layers, self.cfg.backbone, self.cfg.norm_groups)
         # torchvision's RPNHead: conv3x3 + ReLU, 1x1 cls_logits and bbox_pred, normal(0.01)
         # weights and zero biases, as rpn/mod.rs RpnHead::new.
         self.rpn_head = RPNHead(c4, self.cfg.anchors_per_cell)
@@ -466,3 +503,230 @@ def load_burn_weights(model, path, chunk_rows=1024):
                     f.readinto(memoryview(buf).cast("B"))
                     view[r0:r1].copy_(torch.from_numpy(buf).view(r1 - r0, cols))
     return len(keys)
+
+
+# ---------------------------------------------------------------- `eval export` files
+
+EXPORT_FORMAT = "r2grasp-torch/1"
+
+# R2cnnConfig fields that are sequences: (element kind, fixed length or None).
+_SEQUENCE_FIELDS = {
+    "scales": ("float", None),
+    "ratios": ("float", None),
+    "pooled_sizes": ("pair", None),
+    "rpn_weights": ("float", 4),
+    "roi_weights": ("float", 4),
+    "rotated_weights": ("float", 5),
+}
+
+
+def config_to_json(cfg):
+    """R2cnnConfig -> the `model` metadata object (tuples as JSON lists)."""
+    out = {}
+    for f in fields(R2cnnConfig):
+        v = getattr(cfg, f.name)
+        if f.name == "pooled_sizes":
+            v = [[int(h), int(w)] for h, w in v]
+        elif f.name in _SEQUENCE_FIELDS:
+            v = [float(x) for x in v]
+        out[f.name] = v
+    return out
+
+
+def config_from_json(d, where="model"):
+    """The `model` metadata object -> R2cnnConfig. Its keys must be exactly the dataclass's
+    fields and each value of the field's type; anything else is a ValueError naming `where`
+    and the key."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: expected a JSON object, got {type(d).__name__}")
+    names = [f.name for f in fields(R2cnnConfig)]
+    unknown = sorted(set(d) - set(names))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)} (the peer's R2cnnConfig has no such field)")
+    missing = [k for k in names if k not in d]
+    if missing:
+        raise ValueError(f"{where}: missing key(s) {', '.join(missing)}")
+
+    def bad(k, what):
+        return ValueError(f"{where}: `{k}` must be {what}, got {d[k]!r}")
+
+    def is_int(v):
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    def is_num(v):
+        return (isinstance(v, (int, float)) and not isinstance(v, bool)) and math.isfinite(v)
+
+    kw = {}
+    for f in fields(R2cnnConfig):
+        k, v = f.name, d[f.name]
+        if k in _SEQUENCE_FIELDS:
+            kind, n = _SEQUENCE_FIELDS[k]
+            if not isinstance(v, list) or (n is not None and len(v) != n) or not v:
+                raise bad(k, f"a list of {n or 'one or more'} {'[h, w] pairs' if kind == 'pair' else 'numbers'}")
+            if kind == "pair":
+                if not all(isinstance(p, list) and len(p) == 2 and all(is_int(x) and x > 0 for x in p) for p in v):
+                    raise bad(k, "a list of [h, w] pairs of positive integers")
+                kw[k] = tuple((int(h), int(w)) for h, w in v)
+            else:
+                if not all(is_num(x) for x in v):
+                    raise bad(k, "a list of finite numbers")
+                kw[k] = tuple(float(x) for x in v)
+        elif f.type is bool or f.type == "bool":
+            if not isinstance(v, bool):
+                raise bad(k, "true or false")
+            kw[k] = v
+        elif f.type is int or f.type == "int":
+            if not is_int(v) or v < 0:
+                raise bad(k, "a non-negative integer")
+            kw[k] = v
+        elif f.type is float or f.type == "float":
+            if not is_num(v):
+                raise bad(k, "a finite number")
+            kw[k] = float(v)
+        elif k == "backbone":
+            if v not in BACKBONES:
+                raise bad(k, f"one of {', '.join(BACKBONES)}")
+            kw[k] = v
+        else:  # pragma: no cover - a new field needs a rule here
+            raise ValueError(f"{where}: no reading rule for `{k}`")
+    return R2cnnConfig(**kw)
+
+
+def read_safetensors_header(path):
+    """(header dict, offset of the data block, file size); ValueError naming the file for
+    anything that is not a safetensors header."""
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        head = f.read(8)
+        if len(head) < 8:
+            raise ValueError(f"{path}: not a safetensors file (shorter than 8 bytes)")
+        n = struct.unpack("<Q", head)[0]
+        if n > size - 8 or n > 100 * 2**20:
+            raise ValueError(f"{path}: not a safetensors file (header length {n}, file size {size})")
+        raw = f.read(n)
+    try:
+        header = json.loads(raw)
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a safetensors file (header is not JSON: {e})") from None
+    if not isinstance(header, dict):
+        raise ValueError(f"{path}: not a safetensors file (header is not a JSON object)")
+    return header, 8 + n, size
+
+
+def _check_tensors(path, header, state, data_len, key_map=None, transposed=()):
+    """Every state key in the file and no other, F32, the expected shape, data in range;
+    one ValueError listing every problem. key_map: file key -> state key (default: same)."""
+    keys = {(key_map(k) if key_map else k): k for k in header}
+    missing = sorted(set(state) - set(keys))
+    unexpected = sorted(keys[k] for k in set(keys) - set(state))
+    wrong = []
+    for sk in sorted(set(state) & set(keys)):
+        fk = keys[sk]
+        meta = header[fk]
+        if not isinstance(meta, dict) or not {"dtype", "shape", "data_offsets"} <= set(meta):
+            wrong.append(f"{fk}: not a tensor entry")
+            continue
+        want = list(state[sk].shape)
+        if sk in transposed:
+            want = want[::-1]
+        if meta["dtype"] != "F32":
+            wrong.append(f"{fk}: dtype {meta['dtype']}, expected F32")
+        elif list(meta["shape"]) != want:
+            wrong.append(f"{fk}: shape {list(meta['shape'])}, expected {want}")
+        else:
+            start, end = meta["data_offsets"]
+            if not (0 <= start <= end <= data_len) or end - start != 4 * state[sk].numel():
+                wrong.append(f"{fk}: data_offsets [{start}, {end}] do not hold {state[sk].numel()} F32 values")
+    if missing or unexpected or wrong:
+        parts = []
+        for title, ks in (("missing", missing), ("unexpected", unexpected), ("wrong", wrong)):
+            if ks:
+                shown = ", ".join(ks[:30]) + (f" ... and {len(ks) - 30} more" if len(ks) > 30 else "")
+                parts.append(f"{len(ks)} {title}: {shown}")
+        raise ValueError(f"{path}: tensors do not fit the model: " + "; ".join(parts))
+    return keys
+
+
+def _read_tensor(f, base, meta, dst):
+    start, _ = meta["data_offsets"]
+    f.seek(base + start)
+    buf = np.empty(dst.numel(), dtype="<f4")
+    if f.readinto(memoryview(buf).cast("B")) != buf.nbytes:
+        raise ValueError(f"{f.name}: truncated tensor data")
+    dst.copy_(torch.from_numpy(buf).view(dst.shape))
+
+
+def load_exported(path):
+    """Reads a file written by `eval export` (README: "Exported models"): the config from its
+    `model` metadata, the test transform from `transform`, every tensor by its state-dict key
+    with strict key, dtype and shape checks. Returns (model in eval mode, R2cnnConfig,
+    cornell_input.TestTransform); the whole metadata is kept as `model.export_metadata`."""
+    from cornell_input import TestTransform
+
+    header, base, size = read_safetensors_header(path)
+    meta = header.pop("__metadata__", None)
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: no __metadata__: not written by `eval export`")
+    fmt = meta.get("format")
+    if fmt != EXPORT_FORMAT:
+        raise ValueError(f"{path}: format {fmt!r}, expected {EXPORT_FORMAT!r} (written by {meta.get('writer', 'unknown')})")
+    for k in ("model", "transform"):
+        if not isinstance(meta.get(k), str):
+            raise ValueError(f"{path}: __metadata__ has no `{k}`")
+    try:
+        model_json = json.loads(meta["model"])
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: `model` metadata is not JSON: {e}") from None
+    ng = model_json.get("norm_groups") if isinstance(model_json, dict) else None
+    if ng not in (0, None):
+        raise ValueError(
+            f"{path}: norm_groups = {ng!r}: group norm is not supported by the PyTorch peer "
+            "(only norm_groups = 0, frozen batch norm)"
+        )
+    cfg = config_from_json(model_json, where=f"{path}: `model` metadata")
+    transform = TestTransform.from_json(meta["transform"], where=f"{path}: `transform` metadata")
+    try:
+        model = R2cnn(cfg)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+    state = model.state_dict()
+    keys = _check_tensors(path, header, state, size - base)
+    with open(path, "rb") as f, torch.no_grad():
+        for sk, fk in keys.items():
+            _read_tensor(f, base, header[fk], state[sk])
+    model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    model.export_metadata = dict(meta)
+    return model, cfg, transform
+
+
+def save_exported(model, path, transform, writer="r2grasp pytorch-peer save_exported", config_toml="", extra=None):
+    """Writes `model` in the `eval export` format (for tests and round trips; the real writer
+    is the Rust side's): safetensors, F32 tensors named by the state dict, in state-dict
+    order, header padded with spaces to a multiple of 8 bytes."""
+    meta = {
+        "format": EXPORT_FORMAT,
+        "writer": writer,
+        "model": json.dumps(config_to_json(model.cfg)),
+        "transform": transform.to_json(),
+        "config_toml": config_toml,
+        **(extra or {}),
+    }
+    header = {"__metadata__": meta}
+    blobs, offset = [], 0
+    for k, v in model.state_dict().items():
+        b = v.detach().to(torch.float32).contiguous().cpu().numpy().astype("<f4").tobytes()
+        header[k] = {"dtype": "F32", "shape": list(v.shape), "data_offsets": [offset, offset + len(b)]}
+        blobs.append(b)
+        offset += len(b)
+    raw = json.dumps(header, separators=(",", ":")).encode()
+    raw += b" " * (-len(raw) % 8)
+    tmp = f"{path}.tmp"
+    with open(tmp, "wb") as f:
+        f.write(struct.pack("<Q", len(raw)))
+        f.write(raw)
+        for b in blobs:
+            f.write(b)
+    os.replace(tmp, path)
+    return len(blobs)
