@@ -355,7 +355,7 @@ impl<'a> Session<'a> {
                 data.train.len(),
                 cfg.data.copies,
                 data.test.len(),
-                cfg.model.backbone
+                cfg.model.backbone.torchvision_name()
             );
         }
         let summary = RunSummary {
@@ -602,7 +602,14 @@ pub fn run(cfg: &TrainConfig, opts: &RunOptions) -> Result<RunSummary> {
     summary.best_accuracy =
         (session.progress.best_accuracy >= 0.0).then_some(session.progress.best_accuracy);
     if !opts.quiet {
-        println!("run directory: {}", opts.out_dir.display());
+        let dir = opts.out_dir.display();
+        println!("run directory: {dir}");
+        println!(
+            "curves (writes {dir}/curves.png): cargo run --release -p eval -- plot --run {dir}"
+        );
+        println!(
+            "gallery of the test images (writes {dir}/gallery.png): cargo run --release -p eval -- run --checkpoint {dir} --gallery"
+        );
     }
     Ok(summary)
 }
