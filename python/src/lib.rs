@@ -16,9 +16,9 @@
 //! Errors raise `r2grasp.R2graspError` with the message the command-line tools print.
 
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::{PoisonError, RwLock, RwLockReadGuard};
 
-use detector::{Which, config::TrainConfig};
+use detector::Which;
 use eval::predictions::{PredictedGrasp, Predictions};
 use eval::runner::{EvalImages, evaluate};
 use eval::score::{Protocol, Scope, score};
@@ -104,19 +104,16 @@ fn rgb_image(obj: &Bound<'_, PyAny>) -> PyResult<RgbImage> {
 /// (`"flex"`, the default, or one this build has).
 #[pyclass(module = "r2grasp", name = "Detector", frozen)]
 struct PyDetector {
-    inner: Mutex<detector::Detector>,
-    backend: String,
-    source: Option<String>,
-    epoch: Option<usize>,
-    global_step: Option<usize>,
-    config: TrainConfig,
+    /// Read-locked by every call (detections from several threads run at once), written only
+    /// by the `inclined_nms` setter. Boxed: the network holds 64-byte-aligned data, and
+    /// Python allocates a class's object with less alignment than that (PyO3 placed it
+    /// misaligned, which debug builds catch).
+    inner: Box<RwLock<detector::Detector>>,
 }
 
 impl PyDetector {
-    fn lock(&self) -> std::sync::MutexGuard<'_, detector::Detector> {
-        self.inner
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    fn get(&self) -> RwLockReadGuard<'_, detector::Detector> {
+        self.inner.read().unwrap_or_else(PoisonError::into_inner)
     }
 }
 
@@ -125,17 +122,12 @@ impl PyDetector {
     #[new]
     #[pyo3(signature = (path, device = None, last = false))]
     fn new(py: Python<'_>, path: PathBuf, device: Option<String>, last: bool) -> PyResult<Self> {
-        let which = if last { Which::Last } else { Which::BestOrLast };
+        let which = Which::last_if(last);
         let d = py
             .detach(|| detector::Detector::load(&path, which, device.as_deref()))
             .map_err(to_py)?;
         Ok(PyDetector {
-            backend: d.backend().name().to_string(),
-            source: d.source().map(|p| p.display().to_string()),
-            epoch: d.progress().map(|p| p.epoch),
-            global_step: d.progress().map(|p| p.global_step),
-            config: d.config().clone(),
-            inner: Mutex::new(d),
+            inner: Box::new(RwLock::new(d)),
         })
     }
 
@@ -151,10 +143,9 @@ impl PyDetector {
         top: Option<usize>,
     ) -> PyResult<Bound<'py, PyList>> {
         if depth.is_some_and(|d| !d.is_none()) {
-            return Err(R2graspError::new_err(format!(
-                "this model takes {} input (data.input = rgb): pass no depth",
-                "RGB"
-            )));
+            return Err(R2graspError::new_err(
+                "this model takes RGB input (data.input = rgb): pass no depth",
+            ));
         }
         if top == Some(0) {
             return Err(PyValueError::new_err(
@@ -162,7 +153,7 @@ impl PyDetector {
             ));
         }
         let image = rgb_image(rgb)?;
-        let grasps = py.detach(|| self.lock().detect(&image)).map_err(to_py)?;
+        let grasps = py.detach(|| self.get().detect(&image)).map_err(to_py)?;
         let list = PyList::empty(py);
         for g in grasps.iter().take(top.unwrap_or(usize::MAX)) {
             list.append(grasp_dict(
@@ -203,7 +194,7 @@ impl PyDetector {
         angle_deg: f64,
         iou: f64,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let mut cfg = self.config.clone();
+        let mut cfg = self.get().config().clone();
         if let Some(d) = dataset {
             cfg.data.dataset = d.display().to_string();
         }
@@ -224,7 +215,7 @@ impl PyDetector {
         let e = py
             .detach(|| {
                 cfg.validate()?;
-                evaluate(&self.lock(), &cfg, which, &protocol, 0)
+                evaluate(&self.get(), &cfg, which, &protocol, 0)
             })
             .map_err(to_py)?;
         let report = json_to_py(py, &e.report)?;
@@ -235,57 +226,62 @@ impl PyDetector {
     /// `export(path)`: the weights as safetensors with the PyTorch peer's key names (as
     /// `eval export`); returns the number of tensors.
     fn export(&self, py: Python<'_>, path: PathBuf) -> PyResult<usize> {
-        py.detach(|| detector::export::export_safetensors(&self.lock(), &path))
+        py.detach(|| detector::export::export_safetensors(&self.get(), &path))
             .map_err(to_py)
     }
 
     /// The backend the network runs on (`"flex"`, …).
     #[getter]
-    fn backend(&self) -> &str {
-        &self.backend
+    fn backend(&self) -> &'static str {
+        self.get().backend().name()
     }
 
     /// The checkpoint file the weights came from.
     #[getter]
-    fn source(&self) -> Option<&str> {
-        self.source.as_deref()
+    fn source(&self) -> Option<String> {
+        self.get().source().map(|p| p.display().to_string())
     }
 
     /// The epoch the checkpoint was written in (0-based; the one training would continue in).
     #[getter]
     fn epoch(&self) -> Option<usize> {
-        self.epoch
+        self.get().progress().map(|p| p.epoch)
     }
 
     /// Training steps done when the checkpoint was written.
     #[getter]
     fn global_step(&self) -> Option<usize> {
-        self.global_step
+        self.get().progress().map(|p| p.global_step)
     }
 
     /// The run config the network was trained with, as a dict of its sections.
     #[getter]
     fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        json_to_py(py, &self.config)
+        json_to_py(py, self.get().config())
     }
 
     /// Whether inclined NMS runs on the final rectangles (settable: the Table 1 ablation).
     #[getter]
     fn inclined_nms(&self) -> bool {
-        self.lock().inclined_nms()
+        self.get().inclined_nms()
     }
 
     #[setter]
     fn set_inclined_nms(&self, on: bool) {
-        self.lock().set_inclined_nms(on);
+        self.inner
+            .write()
+            .unwrap_or_else(PoisonError::into_inner)
+            .set_inclined_nms(on);
     }
 
     fn __repr__(&self) -> String {
+        let d = self.get();
         format!(
             "Detector({}, backend={}, backbone={})",
-            self.source.as_deref().unwrap_or("in memory"),
-            self.backend,
-            self.config.model.backbone.torchvision_name()
+            d.source()
+                .map_or_else(|| "in memory".into(), |p| p.display().to_string()),
+            d.backend(),
+            d.config().model.backbone.torchvision_name()
         )
     }
 }
