@@ -28,6 +28,13 @@ pub enum Which {
     Last,
 }
 
+impl Which {
+    /// [`Which::Last`] when `last` (a `--last` flag), else [`Which::BestOrLast`].
+    pub fn last_if(last: bool) -> Which {
+        if last { Which::Last } else { Which::BestOrLast }
+    }
+}
+
 /// The checkpoint file a `--checkpoint` argument names: a `.ckpt` file itself, or a run
 /// directory (then `best.ckpt`, falling back to `last.ckpt`).
 pub fn checkpoint_path(arg: &Path, which: Which) -> Result<PathBuf> {

@@ -14,6 +14,7 @@ use eval::predictions::{PredictedGrasp, Predictions};
 use eval::render::{GalleryOptions, gallery, overlay};
 use eval::runner::{EvalImages, evaluate};
 use eval::score::{Protocol, Scope, ScoreReport, protocols_table, score};
+use eval::serve::ServeOptions;
 use eval::{plot, write_atomic};
 use serde_json::json;
 use train::config_args::ConfigArgs;
@@ -179,19 +180,21 @@ struct ServeArgs {
     #[arg(long)]
     checkpoint: PathBuf,
     /// Address to listen on (port 0: any free port, printed at start).
-    #[arg(long, default_value = "127.0.0.1:8080")]
+    #[arg(long, default_value_t = ServeOptions::default().listen)]
     listen: std::net::SocketAddr,
     /// Detections running at once (the CPU backends use every core for one).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = ServeOptions::default().concurrency as u32,
+          value_parser = clap::value_parser!(u32).range(1..))]
     concurrency: u32,
     /// Requests waiting beyond those running; more are answered 503 at once.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = ServeOptions::default().queue as u32)]
     queue: u32,
     /// Largest request body in bytes (larger: 413).
-    #[arg(long, default_value_t = 16 << 20)]
+    #[arg(long, default_value_t = ServeOptions::default().max_body_bytes)]
     max_body_bytes: usize,
     /// Milliseconds from a request's arrival to its answer, waiting included (later: 504).
-    #[arg(long, default_value_t = 30_000, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = ServeOptions::default().timeout.as_millis() as u64,
+          value_parser = clap::value_parser!(u64).range(1..))]
     timeout_ms: u64,
     /// Compute device (default: the run's).
     #[arg(long)]
@@ -414,7 +417,7 @@ fn run_command(args: RunArgs) -> Result<()> {
         out,
         gallery: want_gallery,
     } = args;
-    let which = if last { Which::Last } else { Which::BestOrLast };
+    let which = Which::last_if(last);
     let detector = Detector::load(&checkpoint, which, device.as_deref())?;
     let mut cfg = detector.config().clone();
     if let Some(f) = fold {
@@ -544,7 +547,7 @@ fn serve_command(args: ServeArgs) -> Result<()> {
     } = args;
     let detector = Detector::load(&checkpoint, Which::BestOrLast, device.as_deref())?;
     let source = detector.source().map(|p| p.display().to_string());
-    let opts = eval::serve::ServeOptions {
+    let opts = ServeOptions {
         listen,
         concurrency: concurrency as usize,
         queue: queue as usize,
@@ -567,11 +570,7 @@ fn serve_command(args: ServeArgs) -> Result<()> {
 
 /// `eval export`: the weights as safetensors with the PyTorch peer's names.
 fn export_command(args: ExportArgs) -> Result<()> {
-    let which = if args.last {
-        Which::Last
-    } else {
-        Which::BestOrLast
-    };
+    let which = Which::last_if(args.last);
     let detector = Detector::load(&args.checkpoint, which, Some("flex"))?;
     let n = detector::export::export_safetensors(&detector, &args.out)?;
     println!(
