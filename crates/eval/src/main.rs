@@ -11,7 +11,7 @@ use detector::fold::dataset_dir;
 use detector::{Detector, Which};
 use eval::crossval::{Table1Options, cross_validate, reproduce_table1};
 use eval::predictions::{PredictedGrasp, Predictions};
-use eval::render::{GalleryOptions, gallery, overlay};
+use eval::render::{GalleryOptions, gallery, overlay, run_gallery, write_png};
 use eval::runner::{EvalImages, evaluate};
 use eval::score::{Protocol, Scope, ScoreReport, protocols_table, score};
 use eval::serve::ServeOptions;
@@ -304,14 +304,6 @@ fn write_json(path: &Path, v: &impl serde::Serialize) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))
 }
 
-fn write_png(path: &Path, img: &image::RgbImage) -> Result<()> {
-    if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
-    }
-    img.save(path)
-        .with_context(|| format!("writing {}", path.display()))
-}
-
 fn print_report(report: &ScoreReport) {
     println!("{}", report.summary_line());
     println!("protocol: {}", report.protocol);
@@ -465,13 +457,8 @@ fn run_command(args: RunArgs) -> Result<()> {
         rp.display()
     );
     if want_gallery {
-        let ds = detector::fold::open_dataset(&cfg)?;
         let g = dir.join("gallery.png");
-        let opts = GalleryOptions {
-            crop: cfg.data.crop,
-            ..GalleryOptions::default()
-        };
-        write_png(&g, &gallery(&ds, &e.report, &opts)?)?;
+        write_png(&g, &run_gallery(&cfg, &e.report)?)?;
         println!("gallery: {}", g.display());
     }
     Ok(())

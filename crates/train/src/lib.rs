@@ -8,12 +8,14 @@
 //! - [`data`]: the fold's augmented training images and the test images;
 //! - [`run`]: the loop (SGD, logging to `metrics.jsonl`, validation, checkpoints, resume);
 //! - [`run_dir`]: a run directory is never overwritten implicitly, one writer at a time;
+//! - [`pictures`]: the curves and gallery a finished run leaves in its directory;
 //! - [`parallel`]: data-parallel steps over several devices (`--devices 0,1`);
 //! - [`sgd`]: PyTorch's SGD update (momentum, dampening, weight decay), lean on memory.
 
 pub mod config_args;
 pub mod data;
 pub mod parallel;
+pub mod pictures;
 pub mod run;
 pub mod run_dir;
 pub mod sgd;

@@ -28,8 +28,9 @@ struct Cli {
     #[command(flatten)]
     config: ConfigArgs,
     /// Run directory (default: runs/SPLIT-foldN-UNIXTIME). train writes config.toml,
-    /// metrics.jsonl, last.ckpt, prev.ckpt and best.ckpt there, and refuses a directory that
-    /// already holds a run (see --resume, --restart); one train process per directory.
+    /// metrics.jsonl, last.ckpt, prev.ckpt and best.ckpt there, and at the end curves.png and
+    /// gallery.png (the test images scored once more); it refuses a directory that already
+    /// holds a run (see --resume, --restart); one train process per directory.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in --out from its last checkpoint, with its own config.toml.
@@ -116,6 +117,18 @@ fn main() -> ExitCode {
         Ok(s) => {
             if let Some(a) = s.best_accuracy {
                 println!("best validation accuracy {:.1}%", 100.0 * a);
+            }
+            // The run is complete and saved: a picture that cannot be made is a warning.
+            match train::pictures::write(&s.run_dir) {
+                Ok(files) => {
+                    for f in files {
+                        println!("wrote {}", f.display());
+                    }
+                }
+                Err(e) => {
+                    let chain: Vec<String> = e.chain().map(ToString::to_string).collect();
+                    eprintln!("warning: the run's pictures: {}", chain.join(": "));
+                }
             }
             ExitCode::SUCCESS
         }

@@ -38,6 +38,16 @@ fn smoke_run_from_the_command_line() {
     // Plain log lines (stdout is not a terminal here).
     assert!(stdout.contains("epoch 1/2 step 1/4 loss"), "{stdout}");
     assert!(out.join("last.ckpt").exists() && out.join("config.toml").exists());
+    // The finished run's pictures: what `eval plot` and `eval run --gallery` write.
+    for name in ["curves.png", "gallery.png"] {
+        let path = out.join(name);
+        assert!(
+            stdout.contains(&format!("wrote {}", path.display())),
+            "{stdout}"
+        );
+        let img = image::open(&path).unwrap();
+        assert!(img.width() > 100 && img.height() > 100, "{name}");
+    }
     // Resuming a run that already reached its step cap does no further step.
     let (ok, stdout, stderr) = train(&["--resume", "--out", o]);
     assert!(ok, "{stderr}");

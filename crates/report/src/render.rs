@@ -188,6 +188,28 @@ fn tile(
     Ok(t)
 }
 
+/// The contact sheet `eval run --gallery` and a finished training run write: `report` (a run's
+/// fold or whole dataset, see [`crate::runner::evaluate`]) on the dataset `cfg` names, tiles
+/// cut at the config's crop.
+pub fn run_gallery(cfg: &detector::TrainConfig, report: &ScoreReport) -> anyhow::Result<RgbImage> {
+    let ds = detector::fold::open_dataset(cfg)?;
+    let opts = GalleryOptions {
+        crop: cfg.data.crop,
+        ..GalleryOptions::default()
+    };
+    gallery(&ds, report, &opts)
+}
+
+/// Writes a PNG, creating its folder; errors name the file.
+pub fn write_png(path: &std::path::Path, img: &RgbImage) -> anyhow::Result<()> {
+    use anyhow::Context;
+    if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    img.save(path)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 /// A contact sheet: a title line, then up to `max_per_class` correct tiles, then up to
 /// `max_per_class` wrong ones.
 pub fn gallery(
