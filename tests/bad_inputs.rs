@@ -160,7 +160,7 @@ fn checkpoint_from_a_different_architecture() {
         .set("model.hidden=64")
         .unwrap();
     let device = burn::prelude::Device::flex();
-    let fresh = detector::network::init_model(&other, &device, &device, None);
+    let fresh = detector::network::init_model(&other, &device, None);
     let e = format!(
         "{:#}",
         detector::network::load_model_bytes(fresh, &ck.model, &p).unwrap_err()

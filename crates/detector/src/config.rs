@@ -7,7 +7,7 @@
 //! a.b=VALUE` goes through the same merge, `VALUE` parsed as TOML (bare words as strings).
 
 use cornell_data::split::SplitKind;
-use r2cnn_model::backend::BackendKind;
+use r2cnn_model::backend::DeviceSpec;
 use r2cnn_model::{R2cnnConfig, ResNetDepth};
 use serde::{Deserialize, Serialize};
 use toml::Value;
@@ -186,9 +186,10 @@ pub struct RunConfig {
     pub checkpoint_every: usize,
     /// Stop after this many steps in total (0 = no cap): for smoke runs.
     pub max_steps: usize,
-    /// Compute device: flex, ndarray, tch, cuda, wgpu.
+    /// Compute device by name: `flex`, `ndarray`, `cuda[:N]`, `wgpu[:KIND[:N]]`,
+    /// `tch[:cpu|:cuda[:N]]` ([`r2cnn_model::backend::SPELLINGS`]).
     #[serde(with = "by_name")]
-    pub device: BackendKind,
+    pub device: DeviceSpec,
     /// Device indices for data-parallel training (`[0, 1]` = two GPUs; the batch is split
     /// across them). One entry = single-device training.
     pub devices: Vec<usize>,
@@ -246,7 +247,7 @@ impl Default for TrainConfig {
                 validate_every: 1,
                 checkpoint_every: 0,
                 max_steps: 0,
-                device: BackendKind::Flex,
+                device: DeviceSpec::FLEX,
                 devices: vec![0],
             },
         }
@@ -614,6 +615,9 @@ impl TrainConfig {
             return bad(format!(
                 "run.devices must list distinct device indices, got {d:?}"
             ));
+        }
+        if let Err(e) = self.run.device.indices(d) {
+            return bad(e);
         }
         Ok(())
     }

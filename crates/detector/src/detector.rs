@@ -10,7 +10,7 @@ use burn::prelude::*;
 use cornell_data::augment::TestTransform;
 use grasp_geom::{AxisBox, Point, Similarity};
 use image::RgbImage;
-use r2cnn_model::backend::{self, BackendKind};
+use r2cnn_model::backend::{BackendKind, DeviceSpec};
 use r2cnn_model::input::images_to_tensor;
 use r2cnn_model::{Grasp, R2cnn};
 
@@ -68,26 +68,26 @@ pub struct Detector {
     config: TrainConfig,
     transform: TestTransform,
     device: Device,
-    backend: BackendKind,
+    spec: DeviceSpec,
     source: Option<PathBuf>,
     progress: Option<Progress>,
 }
 
 impl Detector {
     /// Wraps a network built from `config` (e.g. the training loop's current one, as
-    /// `model.valid()`) on `device`, which belongs to the config's `run.device` backend.
+    /// `model.valid()`) on `device`, the config's `run.device`.
     pub fn new(model: R2cnn, config: TrainConfig, device: Device) -> Self {
-        let backend = config.run.device;
-        Self::on(model, config, device, backend)
+        let spec = config.run.device;
+        Self::on(model, config, device, spec)
     }
 
-    fn on(model: R2cnn, config: TrainConfig, device: Device, backend: BackendKind) -> Self {
+    fn on(model: R2cnn, config: TrainConfig, device: Device, spec: DeviceSpec) -> Self {
         Detector {
             transform: config.test_transform(),
             model,
             config,
             device,
-            backend,
+            spec,
             source: None,
             progress: None,
         }
@@ -96,7 +96,7 @@ impl Detector {
     /// A freshly initialised network of `config` on `device`; with `seed`, the same weights
     /// every time (see [`init_model`]).
     pub fn init(config: TrainConfig, device: Device, seed: Option<u64>) -> Self {
-        let model = init_model(&config, &device, &device, seed);
+        let model = init_model(&config, &device, seed);
         Self::new(model, config, device)
     }
 
@@ -112,14 +112,19 @@ impl Detector {
     /// [`Detector::source`].
     pub fn from_checkpoint(ck: &Checkpoint, path: &Path, device: Option<&str>) -> Result<Self> {
         let config = ck.config(path)?;
-        let kind = match device {
+        let spec: DeviceSpec = match device {
             Some(name) => name.parse().map_err(anyhow::Error::msg)?,
             None => config.run.device,
         };
-        let device = backend::device(kind, 0).map_err(anyhow::Error::msg)?;
-        let fresh = init_model(&config, &device, &device, None);
+        // Inference runs on one device: the name's own index, else the run's first.
+        let spec = match spec.index {
+            Some(_) => spec,
+            None => spec.at(config.run.devices.first().copied().unwrap_or(0)),
+        };
+        let device = spec.device(0).map_err(anyhow::Error::msg)?;
+        let fresh = init_model(&config, &device, None);
         let model = load_model_bytes(fresh, &ck.model, path)?;
-        let mut d = Self::on(model, config, device, kind);
+        let mut d = Self::on(model, config, device, spec);
         d.source = Some(path.to_path_buf());
         d.progress = Some(ck.progress.clone());
         Ok(d)
@@ -171,7 +176,12 @@ impl Detector {
 
     /// The backend the network runs on.
     pub fn backend(&self) -> BackendKind {
-        self.backend
+        self.spec.backend
+    }
+
+    /// The device the network runs on, by name (`flex`, `cuda:0`, `wgpu:cpu`…).
+    pub fn device_name(&self) -> String {
+        self.spec.to_string()
     }
 
     /// The checkpoint file the weights came from (`None` for an in-memory network).

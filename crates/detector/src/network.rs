@@ -65,21 +65,19 @@ pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
 /// runs initialising at once (tests, a notebook) would draw each other's numbers.
 static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// A freshly initialised network of `cfg` on `device` (`plain` is its non-autodiff twin,
-/// which holds the RNG). With `seed`, the same seed gives the same weights, whatever other
-/// threads do. Every parameter is drawn here, under the lock: Burn initialises parameters
-/// lazily, and a draw at first use (or while loading a checkpoint over them) would interleave
-/// with another thread's seeded initialisation.
-pub fn init_model(cfg: &TrainConfig, plain: &Device, device: &Device, seed: Option<u64>) -> R2cnn {
+/// A freshly initialised network of `cfg` on `device`, its weights drawn on the host CPU and
+/// moved there ([`R2cnnConfig::init_on_host`]): with `seed`, the same seed gives the same
+/// weights on every backend, whatever other threads do. Every parameter is drawn here, under
+/// the lock: Burn initialises parameters lazily, and a draw at first use (or while loading a
+/// checkpoint over them) would interleave with another thread's seeded initialisation.
+pub fn init_model(cfg: &TrainConfig, device: &Device, seed: Option<u64>) -> R2cnn {
     let _guard = INIT
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     if let Some(s) = seed {
-        plain.seed(s);
+        Device::flex().seed(s);
     }
-    let model = model_config(cfg).init(device);
-    model.materialise();
-    model
+    model_config(cfg).init_on_host(device)
 }
 
 /// The weights of `model` as burnpack bytes (ParamIds included, so optimiser state saved
@@ -126,7 +124,7 @@ pub fn checkpoint_weights(path: &Path) -> Result<(Vec<f32>, TrainConfig)> {
     let ck = Checkpoint::read(path)?;
     let cfg = ck.config(path)?;
     let device = Device::flex();
-    let model = load_model_bytes(init_model(&cfg, &device, &device, None), &ck.model, path)?;
+    let model = load_model_bytes(init_model(&cfg, &device, None), &ck.model, path)?;
     let mut v = Values(Vec::new(), None);
     model.visit(&mut v);
     if let Some(e) = v.1 {

@@ -176,6 +176,7 @@ async fn health(State(s): State<AppState>) -> impl IntoResponse {
     axum::Json(json!({
         "status": "ok",
         "backend": d.backend().name(),
+        "device": d.device_name(),
         "checkpoint": d.source().map(|p| p.display().to_string()),
         "epoch": d.progress().map(|p| p.epoch),
         "global_step": d.progress().map(|p| p.global_step),

@@ -19,13 +19,16 @@
 //!   decoding and inclined NMS;
 //! - [`host`]: the stages' host/device crossings (read-backs, index and target uploads);
 //! - [`loss`]: loss functions and the named [`Losses`];
-//! - [`model`]: [`R2cnn`], whose `forward_train` and `forward_infer` compose the stages.
+//! - [`model`]: [`R2cnn`], whose `forward_train` and `forward_infer` compose the stages;
+//! - [`backend`]: devices by name (`--device cuda:1`, `wgpu:cpu`…), opened with clear errors
+//!   ([`cuda_driver`] asks the NVIDIA driver first).
 
 pub mod anchors;
 pub mod backbone;
 pub mod backend;
 pub mod box_coder;
 pub mod conv;
+pub mod cuda_driver;
 pub mod host;
 pub mod input;
 pub mod loss;

@@ -90,6 +90,27 @@ impl R2cnnConfig {
     }
 }
 
+impl R2cnnConfig {
+    /// [`R2cnnConfig::init`] with every weight drawn on the host CPU (flex, whose stream
+    /// [`Device::seed`] on `Device::flex()` seeds) and then moved to `device`: a seeded
+    /// network is the same on every backend, bit for bit. On flex nothing moves. With an
+    /// autodiff `device` the parameters keep their trainable flags across the move.
+    pub fn init_on_host(&self, device: &Device) -> R2cnn {
+        let host = if device.is_autodiff() {
+            Device::flex().autodiff()
+        } else {
+            Device::flex()
+        };
+        let model = self.init(&host);
+        model.materialise();
+        if *device == host {
+            model
+        } else {
+            model.fork(device)
+        }
+    }
+}
+
 impl R2cnn {
     /// Draws every parameter now, in module order. Burn initialises parameters lazily, at
     /// first use, from the device's (process-wide) RNG; materialising right after seeding

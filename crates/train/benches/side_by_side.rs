@@ -4,7 +4,8 @@
 //!
 //! ```text
 //! cargo bench -p train --bench side_by_side -- --task infer|train [--batch N]
-//!     [--threads T] [--warmup W] [--reps R] [--size 512] [--data DIR] [--seed S] [--json]
+//!     [--threads T] [--warmup W] [--reps R] [--size 512] [--data DIR] [--seed S]
+//!     [--device NAME] [--json]
 //! ```
 //!
 //! - `infer`: `R2cnnConfig::new().init(&device)` (ResNet-50 C4, the paper's defaults) on
@@ -26,6 +27,12 @@
 //! very same network. `--threads T` runs the process with `RAYON_NUM_THREADS=T`
 //! (re-executing itself when the variable differs). Peak RSS is `VmHWM` of
 //! `/proc/self/status`.
+//!
+//! `--device` (any `train --device` name: `cuda`, `wgpu:cpu`…; default flex) runs either task
+//! there; the weights are drawn on the CPU and moved, so every device runs the same network.
+//! Every clock stops after `Device::sync` (GPU backends queue work asynchronously; on the
+//! CPU backends it returns at once), and the first (warm-up) repetition, which on a GPU
+//! compiles the kernels, is reported apart as `first_s`.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -40,13 +47,15 @@ use cornell_data::augment::TestTransform;
 use cornell_data::{CornellDataset, ImageId, OpenOptions, embedded_dataset_dir};
 use grasp_geom::GraspRect;
 use grasp_geom::rng::SplitMix64;
+use r2cnn_model::backend::DeviceSpec;
 use r2cnn_model::input::images_to_tensor;
 use r2cnn_model::{R2cnn, R2cnnConfig};
 use serde_json::{Value, json};
 use train::sgd::SgdSettings;
 
 const USAGE: &str = "usage: side_by_side --task infer|train [--batch N] [--threads T] \
-[--warmup W] [--reps R] [--size PX] [--data DIR] [--seed S] [--sgd ours|burn] [--json]\n       \
+[--warmup W] [--reps R] [--size PX] [--data DIR] [--seed S] [--sgd ours|burn] \
+[--device NAME] [--json]\n       \
 side_by_side --save-weights FILE [--seed S]";
 
 #[derive(Debug)]
@@ -62,6 +71,7 @@ struct Args {
     json: bool,
     save_weights: Option<PathBuf>,
     burn_sgd: bool,
+    device: DeviceSpec,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -77,6 +87,7 @@ fn parse_args() -> Result<Args, String> {
         json: false,
         save_weights: None,
         burn_sgd: false,
+        device: DeviceSpec::FLEX,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -102,6 +113,7 @@ fn parse_args() -> Result<Args, String> {
                     v => return Err(format!("--sgd is ours or burn, got `{v}`")),
                 }
             }
+            "--device" => a.device = value()?.parse()?,
             "--save-weights" => a.save_weights = Some(PathBuf::from(value()?)),
             // `cargo bench` passes `--bench` to harness-less benches.
             "--bench" => {}
@@ -201,13 +213,19 @@ fn r(v: f64, digits: i32) -> f64 {
     (v * p).round() / p
 }
 
-/// The default network (ResNet-50 C4) with seeded weights on `device`; `plain` holds the
-/// RNG (`device` may be its autodiff twin).
-fn init_model(plain: &Device, device: &Device, seed: u64) -> R2cnn {
-    plain.seed(seed);
-    let model = R2cnnConfig::new().init(device);
-    model.materialise();
-    model
+/// The default network (ResNet-50 C4) with seeded weights, drawn on the CPU and moved to
+/// `device` (which may be an autodiff device).
+fn init_model(device: &Device, seed: u64) -> R2cnn {
+    Device::flex().seed(seed);
+    R2cnnConfig::new().init_on_host(device)
+}
+
+/// Waits for the device's queued work (a no-op on the CPU backends).
+fn sync(device: &Device) {
+    if let Err(e) = device.sync() {
+        eprintln!("the device failed: {e:?}");
+        std::process::exit(1);
+    }
 }
 
 fn main() {
@@ -216,7 +234,7 @@ fn main() {
         std::process::exit(2);
     });
     if let Some(path) = &args.save_weights {
-        let model = init_model(&Device::flex(), &Device::flex(), args.seed);
+        let model = init_model(&Device::flex(), args.seed);
         let mut store = SafetensorsStore::from_file(path).overwrite(true);
         model.save_into(&mut store).unwrap_or_else(|e| {
             eprintln!("saving {}: {e}", path.display());
@@ -248,20 +266,29 @@ fn main() {
     let baseline_rss = status_mib("VmRSS:");
     // The peak RSS that the per-stage measurement of a training run resets (kept here).
     let mut earlier_peak = f64::NAN;
-    let plain = Device::flex();
+    let plain = args.device.device(0).unwrap_or_else(|e| {
+        eprintln!("{e}");
+        std::process::exit(1);
+    });
+    let mut first_s = f64::NAN;
     let mut times = Vec::with_capacity(args.reps);
     let mut extra = serde_json::Map::new();
     if args.task == "infer" {
-        let model = init_model(&plain, &plain, args.seed);
+        let model = init_model(&plain, args.seed);
         let x = images_to_tensor(&images, &plain);
+        sync(&plain);
         let mut dets = Vec::new();
-        for _ in 0..args.warmup {
-            dets = black_box(model.forward_infer(x.clone()));
-        }
-        for _ in 0..args.reps {
+        for k in 0..args.warmup + args.reps {
             let t = Instant::now();
             dets = black_box(model.forward_infer(x.clone()));
-            times.push(t.elapsed().as_secs_f64());
+            sync(&plain);
+            let dt = t.elapsed().as_secs_f64();
+            if k == 0 {
+                first_s = dt;
+            }
+            if k >= args.warmup {
+                times.push(dt);
+            }
         }
         extra.insert("detections".into(), json!(dets.len()));
         if let Some(g) = dets.first() {
@@ -280,7 +307,7 @@ fn main() {
         }
     } else {
         let device = plain.clone().autodiff();
-        let mut model = init_model(&plain, &device, args.seed);
+        let mut model = init_model(&device, args.seed);
         let (momentum, weight_decay) = (0.9, 0.0005);
         let mut optim: ModuleOptimizer = if args.burn_sgd {
             SgdConfig::new()
@@ -306,6 +333,7 @@ fn main() {
             json!(if args.burn_sgd { "burn" } else { "ours" }),
         );
         let x = images_to_tensor(&images, &device);
+        sync(&device);
         let mut values = Vec::new();
         let mut split: Vec<[f64; 3]> = Vec::new();
         let mut stage_peaks = [f64::NAN; 3];
@@ -331,10 +359,15 @@ fn main() {
             let t_fwd = t.elapsed().as_secs_f64();
             stage_peak(0);
             let grads = GradientsParams::from_grads(losses.total().backward(), &model);
+            sync(&device);
             let t_bwd = t.elapsed().as_secs_f64();
             stage_peak(1);
             model = optim.step(0.001, model, grads);
+            sync(&device);
             stage_peak(2);
+            if k == 0 {
+                first_s = t.elapsed().as_secs_f64();
+            }
             if k >= args.warmup {
                 let all = t.elapsed().as_secs_f64();
                 times.push(all);
@@ -388,7 +421,9 @@ fn main() {
         "peak_rss_mib": r(peak_rss, 1),
         "baseline_rss_mib": r(baseline_rss, 1),
         "weights": format!("seed-{}", args.seed),
-        "backend": "flex",
+        "backend": args.device.backend.name(),
+        "device": args.device.to_string(),
+        "first_s": r(first_s, 6),
         "features": r2cnn_model::backend::features(),
         "cpu": cpu_model(),
         "input_checksums": images.iter().copied().map(checksum).collect::<Vec<_>>(),

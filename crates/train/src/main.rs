@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use cornell_data::split::SplitKind;
 use detector::config::TrainConfig;
-use r2cnn_model::backend::BackendKind;
+use r2cnn_model::backend::DeviceSpec;
 use train::config_args::ConfigArgs;
 use train::run::{RunOptions, run};
 use train::run_dir::Start;
@@ -39,9 +39,11 @@ struct Cli {
     /// Start over in --out: a run already there is moved to OUT.old-N first (never deleted).
     #[arg(long)]
     restart: bool,
-    /// Compute device: flex (default), or ndarray, tch, cuda, wgpu when built with that feature.
+    /// Compute device: flex (the default CPU backend); with the crate feature of the same name
+    /// ndarray, cuda[:N], wgpu (the best adapter), wgpu:discrete[:N], wgpu:integrated[:N],
+    /// wgpu:virtual[:N], wgpu:cpu (a software Vulkan device), tch[:cpu|:cuda[:N]].
     #[arg(long)]
-    device: Option<BackendKind>,
+    device: Option<DeviceSpec>,
     /// Data-parallel training over these device indices, e.g. --devices 0,1 with --device
     /// cuda: the batch (optim.batch_size) is split across them.
     #[arg(long, value_delimiter = ',')]

@@ -23,9 +23,9 @@ use detector::network::{init_model, load_model_bytes, model_bytes};
 use grasp_geom::RectangleMetric;
 use grasp_geom::rng::SplitMix64;
 use indicatif::{ProgressBar, ProgressStyle};
+use r2cnn_model::R2cnn;
 use r2cnn_model::backbone::weights::load_torchvision;
 use r2cnn_model::input::images_to_tensor;
-use r2cnn_model::{R2cnn, backend};
 use serde_json::json;
 
 use crate::data::FoldData;
@@ -272,14 +272,17 @@ impl<'a> Session<'a> {
         let resolved = cfg.to_toml();
         let devices: Vec<Device> = cfg
             .run
-            .devices
-            .iter()
-            .map(|&i| backend::device(cfg.run.device, i).map(|d| d.autodiff()))
-            .collect::<Result<_, _>>()
+            .device
+            .indices(&cfg.run.devices)
+            .and_then(|indices| {
+                indices
+                    .iter()
+                    .map(|&i| cfg.run.device.device(i).map(Device::autodiff))
+                    .collect()
+            })
             .map_err(anyhow::Error::msg)?;
-        let plain =
-            backend::device(cfg.run.device, cfg.run.devices[0]).map_err(anyhow::Error::msg)?;
-        let mut model = init_model(cfg, &plain, &devices[0], Some(cfg.run.seed));
+        let plain = devices[0].clone().inner();
+        let mut model = init_model(cfg, &devices[0], Some(cfg.run.seed));
         if !cfg.model.weights.is_empty() {
             let (b, report) = load_torchvision(model.backbone, Path::new(&cfg.model.weights))?;
             model.backbone = b;

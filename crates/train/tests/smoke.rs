@@ -250,7 +250,7 @@ fn group_norm_parameters_train_and_survive_a_reload() {
     let device = Device::flex().autodiff();
     let c = Checkpoint::read(&full.path().join("last.ckpt")).unwrap();
     let m = load_model_bytes(
-        init_model(&cfg, &Device::flex(), &device, None),
+        init_model(&cfg, &device, None),
         &c.model,
         Path::new("last.ckpt"),
     )

@@ -6,7 +6,7 @@
 //! operands through strided windows of one buffer and computes weight gradients straight
 //! into a strided view of the weight's layout; `gemm::gemm` does all of that (strides of
 //! either sign, `dst = dst + lhs·rhs`), but it is an `unsafe fn` over raw pointers. This
-//! module is the crate's only `unsafe`: [`matmul`] checks that every element the product
+//! module is the compute seam's only `unsafe`: [`matmul`] checks that every element the product
 //! reads or writes lies inside its slice, so the call is sound for any arguments.
 #![allow(unsafe_code)]
 

@@ -14,7 +14,7 @@
 //!
 //! Only flex has the kernels (`Flex` and `Autodiff<Flex>`, f32), reached through one backend
 //! extension (`extension`); the matrix products go through a bounds-checked wrapper over the
-//! `gemm` crate (`gemm`, the crate's only unsafe code). Each op's tests sit beside it and run
+//! `gemm` crate (`gemm`, the seam's only unsafe code). Each op's tests sit beside it and run
 //! the kernel against the generic path.
 
 pub mod conv;
