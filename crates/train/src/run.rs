@@ -259,17 +259,8 @@ impl<'a> Session<'a> {
     /// the session (each optimiser step consumes it and returns the next one).
     fn start(cfg: &'a TrainConfig, opts: &'a RunOptions) -> Result<(Self, R2cnn)> {
         cfg.validate()?;
-        let dir = &opts.out_dir;
-        let (lock, moved) = prepare(dir, opts.start)?;
-        if let (Some(to), false) = (&moved, opts.quiet) {
-            println!(
-                "moved the previous run in {} to {}",
-                dir.display(),
-                to.display()
-            );
-        }
-        let resume = opts.start == Start::Resume;
-        let resolved = cfg.to_toml();
+        // The devices first: one that cannot be opened stops the run before its directory
+        // is touched.
         let devices: Vec<Device> = cfg
             .run
             .device
@@ -281,6 +272,17 @@ impl<'a> Session<'a> {
                     .collect()
             })
             .map_err(anyhow::Error::msg)?;
+        let dir = &opts.out_dir;
+        let (lock, moved) = prepare(dir, opts.start)?;
+        if let (Some(to), false) = (&moved, opts.quiet) {
+            println!(
+                "moved the previous run in {} to {}",
+                dir.display(),
+                to.display()
+            );
+        }
+        let resume = opts.start == Start::Resume;
+        let resolved = cfg.to_toml();
         let plain = devices[0].clone().inner();
         let mut model = init_model(cfg, &devices[0], Some(cfg.run.seed));
         if !cfg.model.weights.is_empty() {

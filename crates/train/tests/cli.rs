@@ -121,5 +121,22 @@ fn config_errors_are_one_line() {
             !ok && err.contains("device `cuda` is not compiled in: this build has flex"),
             "{err}"
         );
+        // Refused before the run directory is made.
+        assert!(!dir.path().join("y").exists());
     }
+    // A device name's own index and --devices are not both given.
+    let (ok, _, err) = train(&[
+        "--devices",
+        "0,1",
+        "--set",
+        "run.device=\"cuda:1\"",
+        "--out",
+        dir.path().join("z").to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains(
+            "device `cuda:1` names its index and run.devices says [0, 1]: give the index once"
+        ),
+        "{err}"
+    );
 }
