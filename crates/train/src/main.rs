@@ -127,16 +127,13 @@ fn main() -> ExitCode {
                         println!("wrote {}", f.display());
                     }
                 }
-                Err(e) => {
-                    let chain: Vec<String> = e.chain().map(ToString::to_string).collect();
-                    eprintln!("warning: the run's pictures: {}", chain.join(": "));
-                }
+                Err(e) => eprintln!("warning: the run's pictures: {e:#}"),
             }
             ExitCode::SUCCESS
         }
         Err(e) => {
-            let chain: Vec<String> = e.chain().map(ToString::to_string).collect();
-            eprintln!("error: {}", chain.join(": "));
+            // `{:#}`: the error and its causes, joined by ": ".
+            eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }
