@@ -327,8 +327,8 @@ fn main() -> ExitCode {
     match dispatch(Cli::parse().command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let chain: Vec<String> = e.chain().map(ToString::to_string).collect();
-            eprintln!("error: {}", chain.join(": "));
+            // `{:#}`: the error and its causes, joined by ": ".
+            eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }
