@@ -4,7 +4,7 @@
 //! bad z.txt). One test per class; each asserts the message names the file (and line where
 //! there is one) and that the call returns an error instead of panicking.
 
-use cornell_data::{CornellDataset, OpenOptions};
+use cornell_data::{GraspDataset, OpenOptions};
 use detector::checkpoint::Checkpoint;
 use detector::config::TrainConfig;
 use eval::predictions::Predictions;
@@ -76,7 +76,7 @@ fn fold_out_of_range() {
 #[test]
 fn dataset_folder_empty() {
     let dir = tempfile::tempdir().unwrap();
-    let e = CornellDataset::open(dir.path(), &OpenOptions::default())
+    let e = GraspDataset::open(dir.path(), &OpenOptions::default())
         .unwrap_err()
         .to_string();
     assert!(e.contains(&dir.path().display().to_string()), "{e}");

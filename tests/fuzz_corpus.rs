@@ -44,6 +44,19 @@ fn z_file_corpus() {
 }
 
 #[test]
+fn jacquard_grasps_corpus() {
+    for (name, bytes) in corpus("jacquard_grasps") {
+        if let Some(t) = text(&bytes)
+            && let Ok(rects) = cornell_data::jacquard::parse_grasps_file(t, Path::new(&name))
+        {
+            for r in rects {
+                assert!(r.cx.is_finite() && r.cy.is_finite() && r.w >= 0.0 && r.h >= 0.0);
+            }
+        }
+    }
+}
+
+#[test]
 fn config_overlay_corpus() {
     for (name, bytes) in corpus("config_overlay") {
         if let Some(t) = text(&bytes)

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use cornell_data::split::{Folds, SplitConfig, SplitKind};
-use cornell_data::{CornellDataset, OpenOptions};
+use cornell_data::{GraspDataset, OpenOptions};
 
 /// The workspace root (the folder holding the top-level `Cargo.toml`).
 pub fn workspace_root() -> PathBuf {
@@ -16,12 +16,12 @@ pub fn embedded_dataset() -> PathBuf {
 }
 
 /// The embedded dataset, opened with the default options.
-pub fn open_embedded() -> CornellDataset {
-    CornellDataset::open(&embedded_dataset(), &OpenOptions::default()).expect("embedded data opens")
+pub fn open_embedded() -> GraspDataset {
+    GraspDataset::open(&embedded_dataset(), &OpenOptions::default()).expect("embedded data opens")
 }
 
 /// Object-wise five folds of `ds` with seed 0 (train's defaults).
-pub fn object_folds(ds: &CornellDataset) -> Folds {
+pub fn object_folds(ds: &GraspDataset) -> Folds {
     Folds::new(
         &ds.ids(),
         ds.objects(),

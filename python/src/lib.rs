@@ -288,7 +288,7 @@ impl PyDetector {
 
 /// `score(predictions, dataset=None, split="image", fold=None, seed=0, angle_deg=30.0,
 /// iou=0.25)`: a predictions file (the format `eval detect --images` and `eval run` write)
-/// scored against a Cornell dataset (default: the embedded one), over all its images or one
+/// scored against a Cornell or Jacquard dataset (default: the embedded one), over all its images or one
 /// fold's test images; returns the report as a dict.
 #[pyfunction]
 #[pyo3(signature = (predictions, dataset = None, split = "image", fold = None, seed = 0, angle_deg = 30.0, iou = 0.25))]
@@ -309,7 +309,7 @@ fn score_predictions<'py>(
     let report = py
         .detach(|| -> anyhow::Result<_> {
             let dir = dataset.unwrap_or_else(cornell_data::embedded_dataset_dir);
-            let ds = cornell_data::CornellDataset::open(&dir, &Default::default())?;
+            let ds = cornell_data::GraspDataset::open(&dir, &Default::default())?;
             let preds = Predictions::read(&predictions)?;
             let scope = match fold {
                 None => Scope::All,

@@ -1,9 +1,16 @@
-//! Finding and reading a Cornell dataset on disk.
+//! Finding and reading a grasp dataset on disk: Cornell or Jacquard, one interface.
 //!
-//! Two layouts are accepted: the release (`01` … `10` folders of `pcdNNNN*` files) and a flat
-//! folder of `pcdNNNN*` files. Per image: `pcdNNNNr.png` (RGB), `pcdNNNNcpos.txt` and
-//! `pcdNNNNcneg.txt` (required), `pcdNNNNd.tiff` (optional float32 depth in metres).
+//! Cornell: two layouts are accepted, the release (`01` … `10` folders of `pcdNNNN*` files)
+//! and a flat folder of `pcdNNNN*` files. Per image: `pcdNNNNr.png` (RGB), `pcdNNNNcpos.txt`
+//! and `pcdNNNNcneg.txt` (required), `pcdNNNNd.tiff` (optional float32 depth in metres).
 //! `z.txt` at the dataset root (or given explicitly) maps images to objects.
+//!
+//! Jacquard ([`crate::jacquard`]): object folders of `N_ID_*` files, directly in the dataset
+//! folder or in the release's parts; the object of an image is its folder.
+//!
+//! Either way the result is a [`GraspDataset`]: samples with ids, names, files, sizes and
+//! parsed positive (and, for Cornell, negative) rectangles, and an image → object map, so the
+//! splits, the training and the evaluation never ask which format it was.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -13,8 +20,61 @@ use image::RgbImage;
 
 use crate::ImageId;
 use crate::error::{DataError, Result};
+use crate::jacquard::{JacquardFile, read_grasps_file};
 use crate::rect_file::read_rect_file;
-use crate::z_file::{ObjectMap, read_z_file};
+use crate::z_file::{ObjectInfo, ObjectMap, read_z_file};
+
+/// Which format a dataset folder is in (`data.format`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DatasetFormat {
+    /// Detect it from the files: Cornell's `pcdNNNN*` names or Jacquard's `N_ID_grasps.txt`.
+    #[default]
+    Auto,
+    /// The Cornell Grasp Dataset.
+    Cornell,
+    /// The Jacquard dataset.
+    Jacquard,
+}
+
+impl DatasetFormat {
+    /// Every value, in the order the docs list them.
+    pub const ALL: [DatasetFormat; 3] = [
+        DatasetFormat::Auto,
+        DatasetFormat::Cornell,
+        DatasetFormat::Jacquard,
+    ];
+
+    /// The config name: `auto`, `cornell`, `jacquard`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DatasetFormat::Auto => "auto",
+            DatasetFormat::Cornell => "cornell",
+            DatasetFormat::Jacquard => "jacquard",
+        }
+    }
+}
+
+impl std::str::FromStr for DatasetFormat {
+    type Err = DataError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        DatasetFormat::ALL
+            .into_iter()
+            .find(|f| f.name() == s)
+            .ok_or_else(|| {
+                DataError::Input(format!(
+                    "unknown dataset format `{s}` (expected one of: {})",
+                    DatasetFormat::ALL.map(DatasetFormat::name).join(", ")
+                ))
+            })
+    }
+}
+
+impl std::fmt::Display for DatasetFormat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// The side of the centre crop every image must hold (the paper crops 320x320).
 pub const DEFAULT_MIN_IMAGE_SIZE: u32 = 320;
@@ -25,7 +85,10 @@ pub struct OpenOptions {
     /// Images smaller than this on either side are rejected (the centre crop size).
     pub min_image_size: u32,
     /// Where z.txt is; `None` looks for `z.txt` in the dataset root and goes on without it.
+    /// (Cornell only: Jacquard's objects are its folders.)
     pub z_file: Option<PathBuf>,
+    /// The format; [`DatasetFormat::Auto`] detects it.
+    pub format: DatasetFormat,
 }
 
 impl Default for OpenOptions {
@@ -33,6 +96,7 @@ impl Default for OpenOptions {
         OpenOptions {
             min_image_size: DEFAULT_MIN_IMAGE_SIZE,
             z_file: None,
+            format: DatasetFormat::Auto,
         }
     }
 }
@@ -47,26 +111,39 @@ pub enum Layout {
     },
     /// All files directly in the dataset directory.
     Flat,
+    /// Jacquard object folders, directly in the dataset directory (`parts` empty) or in the
+    /// release's part folders.
+    Jacquard {
+        /// The part folders found, sorted (empty when the objects are directly below).
+        parts: Vec<String>,
+        /// The number of object folders.
+        objects: usize,
+    },
 }
 
 /// The files of one image.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SampleFiles {
-    /// `pcdNNNNr.png`.
+    /// The colour image: `pcdNNNNr.png`, `N_ID_RGB.png`.
     pub image: PathBuf,
-    /// `pcdNNNNcpos.txt`.
-    pub cpos: PathBuf,
-    /// `pcdNNNNcneg.txt`.
-    pub cneg: PathBuf,
-    /// `pcdNNNNd.tiff`, when present.
+    /// The positive labels: `pcdNNNNcpos.txt`, `N_ID_grasps.txt`.
+    pub labels: PathBuf,
+    /// The negative labels: `pcdNNNNcneg.txt` (Jacquard has none).
+    pub negative_labels: Option<PathBuf>,
+    /// The depth image, when present: `pcdNNNNd.tiff`, `N_ID_perfect_depth.tiff`.
     pub depth: Option<PathBuf>,
 }
 
 /// One labelled image (labels parsed, pixels not loaded).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GraspSample {
-    /// The image id.
+    /// The image id: Cornell's number (`pcd0100` is 100); for Jacquard the position in the
+    /// dataset's sorted order.
     pub id: ImageId,
+    /// The name predictions files and messages use: `pcd0100`; Jacquard's `N_ID`.
+    pub name: String,
+    /// The format of the dataset it comes from.
+    pub format: DatasetFormat,
     /// Its files.
     pub files: SampleFiles,
     /// Image width in pixels (from the PNG header).
@@ -113,14 +190,16 @@ pub struct DepthImage {
     pub data: Vec<f32>,
 }
 
-/// An opened Cornell dataset: every image's labels parsed and validated.
+/// An opened dataset, Cornell or Jacquard: every image's labels parsed and validated.
 #[derive(Debug, Clone)]
-pub struct CornellDataset {
+pub struct GraspDataset {
     root: PathBuf,
+    format: DatasetFormat,
     layout: Layout,
     samples: Vec<GraspSample>,
     objects: Option<ObjectMap>,
     z_path: Option<PathBuf>,
+    by_name: BTreeMap<String, ImageId>,
 }
 
 #[derive(Default)]
@@ -159,15 +238,76 @@ fn read_dir_sorted(dir: &Path) -> Result<Vec<(String, PathBuf, bool)>> {
     Ok(out)
 }
 
-impl CornellDataset {
-    /// Opens a dataset: discovers the layout, parses every rectangle file, reads every image
-    /// header (size check) and z.txt. Pixels are loaded later, one image at a time.
+/// Whether a folder holds Cornell files, directly or in a numbered release folder.
+fn looks_like_cornell(top: &[(String, PathBuf, bool)]) -> Result<bool> {
+    if top.iter().any(|(n, _, d)| !d && classify(n).is_some()) {
+        return Ok(true);
+    }
+    for (name, path, is_dir) in top {
+        if *is_dir && name.len() == 2 && name.bytes().all(|b| b.is_ascii_digit()) {
+            let entries = read_dir_sorted(path)?;
+            if entries.iter().any(|(n, _, d)| !d && classify(n).is_some()) {
+                return Ok(true);
+            }
+        }
+    }
+    Ok(false)
+}
+
+/// The Jacquard object folders at or below `dir` (itself, its subfolders, their subfolders),
+/// as (path relative to `dir`, path), sorted; and the part folders holding them.
+fn jacquard_folders(dir: &Path) -> Result<(Vec<(String, PathBuf)>, Vec<String>)> {
+    let has_grasps = |entries: &[(String, PathBuf, bool)]| {
+        entries.iter().any(|(n, _, d)| {
+            !d && matches!(
+                crate::jacquard::classify_name(n),
+                Some((_, JacquardFile::Grasps | JacquardFile::Rgb))
+            )
+        })
+    };
+    let mut objects = Vec::new();
+    let mut parts = Vec::new();
+    let top = read_dir_sorted(dir)?;
+    if has_grasps(&top) {
+        let name = dir
+            .file_name()
+            .map_or_else(|| ".".into(), |n| n.to_string_lossy().into_owned());
+        objects.push((name, dir.to_path_buf()));
+    }
+    for (name, path, is_dir) in &top {
+        if !*is_dir {
+            continue;
+        }
+        let entries = read_dir_sorted(path)?;
+        if has_grasps(&entries) {
+            objects.push((name.clone(), path.clone()));
+            continue;
+        }
+        let mut in_part = false;
+        for (sub, sub_path, sub_dir) in &entries {
+            if *sub_dir && has_grasps(&read_dir_sorted(sub_path)?) {
+                objects.push((format!("{name}/{sub}"), sub_path.clone()));
+                in_part = true;
+            }
+        }
+        if in_part {
+            parts.push(name.clone());
+        }
+    }
+    Ok((objects, parts))
+}
+
+impl GraspDataset {
+    /// Opens a dataset: finds its format ([`OpenOptions::format`], detected by default) and
+    /// layout, parses every label file, reads every image header (size check) and the object
+    /// map (Cornell's z.txt; Jacquard's folders). Pixels are loaded later, one image at a time.
     pub fn open(dir: &Path, options: &OpenOptions) -> Result<Self> {
         if !dir.exists() {
             return Err(DataError::Layout {
                 dir: dir.to_path_buf(),
                 message: "does not exist (expected a Cornell dataset folder: the release's 01..10 folders, \
-                          or a folder of pcdNNNNr.png + pcdNNNNcpos.txt + pcdNNNNcneg.txt files)"
+                          or a folder of pcdNNNNr.png + pcdNNNNcpos.txt + pcdNNNNcneg.txt files; \
+                          or a Jacquard folder of object folders holding N_ID_RGB.png + N_ID_grasps.txt)"
                     .into(),
             });
         }
@@ -177,6 +317,172 @@ impl CornellDataset {
                 message: "is not a directory".into(),
             });
         }
+        let format = match options.format {
+            DatasetFormat::Auto => {
+                let top = read_dir_sorted(dir)?;
+                if looks_like_cornell(&top)? {
+                    DatasetFormat::Cornell
+                } else if !jacquard_folders(dir)?.0.is_empty() {
+                    DatasetFormat::Jacquard
+                } else {
+                    return Err(Self::nothing_found(dir, &top, DatasetFormat::Auto));
+                }
+            }
+            f => f,
+        };
+        let mut dataset = match format {
+            DatasetFormat::Jacquard => Self::open_jacquard(dir, options)?,
+            _ => Self::open_cornell(dir, options)?,
+        };
+        dataset.by_name = dataset
+            .samples
+            .iter()
+            .map(|s| (s.name.clone(), s.id))
+            .collect();
+        Ok(dataset)
+    }
+
+    fn nothing_found(
+        dir: &Path,
+        top: &[(String, PathBuf, bool)],
+        format: DatasetFormat,
+    ) -> DataError {
+        const CORNELL: &str = "Cornell's pcdNNNNr.png with pcdNNNNcpos.txt and pcdNNNNcneg.txt, \
+                               directly in this folder or in the release's numbered folders 01..10";
+        const JACQUARD: &str = "Jacquard's object folders of N_ID_RGB.png with N_ID_grasps.txt \
+                                (this folder, its subfolders, or the folders of its part folders)";
+        let (what, expected) = match format {
+            DatasetFormat::Cornell => ("Cornell", CORNELL.to_string()),
+            DatasetFormat::Jacquard => ("Jacquard", JACQUARD.to_string()),
+            DatasetFormat::Auto => ("Cornell or Jacquard", format!("{CORNELL}, or {JACQUARD}")),
+        };
+        let seen: Vec<&str> = top.iter().take(5).map(|(n, _, _)| n.as_str()).collect();
+        DataError::Layout {
+            dir: dir.to_path_buf(),
+            message: format!(
+                "no {what} images found: expected {expected}; found {} entr{}{}",
+                top.len(),
+                if top.len() == 1 { "y" } else { "ies" },
+                if seen.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        " ({}{})",
+                        seen.join(", "),
+                        if top.len() > 5 { ", …" } else { "" }
+                    )
+                }
+            ),
+        }
+    }
+
+    fn open_jacquard(dir: &Path, options: &OpenOptions) -> Result<Self> {
+        let (folders, parts) = jacquard_folders(dir)?;
+        if folders.is_empty() {
+            return Err(Self::nothing_found(
+                dir,
+                &read_dir_sorted(dir)?,
+                DatasetFormat::Jacquard,
+            ));
+        }
+        let mut samples = Vec::new();
+        let mut objects = ObjectMap::default();
+        let mut seen: BTreeMap<String, PathBuf> = BTreeMap::new();
+        for (object, (rel, folder)) in folders.iter().enumerate() {
+            // scene name → (number, files)
+            let mut scenes: BTreeMap<String, (u64, FoundFiles)> = BTreeMap::new();
+            for (name, path, is_dir) in read_dir_sorted(folder)? {
+                if is_dir {
+                    continue;
+                }
+                let Some((scene, kind)) = crate::jacquard::classify_name(&name) else {
+                    continue;
+                };
+                if matches!(kind, JacquardFile::StereoDepth | JacquardFile::Mask) {
+                    continue;
+                }
+                let n: u64 = scene
+                    .split_once('_')
+                    .and_then(|(n, _)| n.parse().ok())
+                    .unwrap_or(u64::MAX);
+                let slot = &mut scenes
+                    .entry(scene.to_string())
+                    .or_insert((n, FoundFiles::default()))
+                    .1;
+                let field = match kind {
+                    JacquardFile::Rgb => &mut slot.image,
+                    JacquardFile::Grasps => &mut slot.cpos,
+                    _ => &mut slot.depth,
+                };
+                *field = Some(path);
+            }
+            let mut scenes: Vec<(String, (u64, FoundFiles))> = scenes.into_iter().collect();
+            scenes.sort_by(|a, b| (a.1.0, &a.0).cmp(&(b.1.0, &b.0)));
+            for (scene, (_, f)) in scenes {
+                let here = folder.join(format!("{scene}{}", crate::jacquard::RGB_SUFFIX));
+                if let Some(previous) = seen.insert(scene.clone(), here.clone()) {
+                    return Err(DataError::Layout {
+                        dir: dir.to_path_buf(),
+                        message: format!(
+                            "image {scene} appears twice: {} and {}",
+                            previous.display(),
+                            here.display()
+                        ),
+                    });
+                }
+                let id = ImageId(samples.len() as u32);
+                let image = f.image.ok_or_else(|| DataError::MissingImage {
+                    labels: f.cpos.clone().or(f.depth.clone()).expect("one file"),
+                    expected: here.clone(),
+                })?;
+                let labels = f.cpos.ok_or_else(|| DataError::MissingLabels {
+                    image: image.clone(),
+                    expected: folder.join(format!("{scene}{}", crate::jacquard::GRASPS_SUFFIX)),
+                })?;
+                let positives = read_grasps_file(&labels)?;
+                let (width, height) = checked_size(&image, options)?;
+                samples.push(GraspSample {
+                    id,
+                    name: scene,
+                    format: DatasetFormat::Jacquard,
+                    files: SampleFiles {
+                        image,
+                        labels,
+                        negative_labels: None,
+                        depth: f.depth,
+                    },
+                    width,
+                    height,
+                    positives,
+                    negatives: Vec::new(),
+                    dropped_nan_pos: 0,
+                    dropped_nan_neg: 0,
+                });
+                objects.by_image.insert(
+                    id,
+                    ObjectInfo {
+                        object: object as u32,
+                        description: rel.clone(),
+                        background: 0,
+                    },
+                );
+            }
+        }
+        Ok(GraspDataset {
+            root: dir.to_path_buf(),
+            format: DatasetFormat::Jacquard,
+            layout: Layout::Jacquard {
+                parts,
+                objects: folders.len(),
+            },
+            samples,
+            objects: Some(objects),
+            z_path: None,
+            by_name: BTreeMap::new(),
+        })
+    }
+
+    fn open_cornell(dir: &Path, options: &OpenOptions) -> Result<Self> {
         let mut found: BTreeMap<ImageId, FoundFiles> = BTreeMap::new();
         let mut folders = Vec::new();
         let top = read_dir_sorted(dir)?;
@@ -219,25 +525,7 @@ impl CornellDataset {
             }
         }
         if found.is_empty() {
-            let seen: Vec<&str> = top.iter().take(5).map(|(n, _, _)| n.as_str()).collect();
-            return Err(DataError::Layout {
-                dir: dir.to_path_buf(),
-                message: format!(
-                    "no Cornell images found: expected pcdNNNNr.png with pcdNNNNcpos.txt and pcdNNNNcneg.txt, \
-                     directly in this folder or in the release's numbered folders 01..10; found {} entr{}{}",
-                    top.len(),
-                    if top.len() == 1 { "y" } else { "ies" },
-                    if seen.is_empty() {
-                        String::new()
-                    } else {
-                        format!(
-                            " ({}{})",
-                            seen.join(", "),
-                            if top.len() > 5 { ", …" } else { "" }
-                        )
-                    }
-                ),
-            });
+            return Err(Self::nothing_found(dir, &top, DatasetFormat::Cornell));
         }
         let layout = if folders.is_empty() {
             Layout::Flat
@@ -255,12 +543,14 @@ impl CornellDataset {
             None => Some(dir.join("z.txt")).filter(|p| p.is_file()),
         };
         let objects = z_path.as_deref().map(read_z_file).transpose()?;
-        Ok(CornellDataset {
+        Ok(GraspDataset {
             root: dir.to_path_buf(),
+            format: DatasetFormat::Cornell,
             layout,
             samples,
             objects,
             z_path,
+            by_name: BTreeMap::new(),
         })
     }
 
@@ -299,21 +589,15 @@ impl CornellDataset {
         // An empty cneg is a legitimate "no negatives labelled".
         let neg = read_rect_file(&cneg)?;
 
-        let (width, height) = image_dimensions(&image)?;
-        if width < options.min_image_size || height < options.min_image_size {
-            return Err(DataError::ImageTooSmall {
-                path: image,
-                width,
-                height,
-                min: options.min_image_size,
-            });
-        }
+        let (width, height) = checked_size(&image, options)?;
         Ok(GraspSample {
             id,
+            name: id.to_string(),
+            format: DatasetFormat::Cornell,
             files: SampleFiles {
                 image,
-                cpos,
-                cneg,
+                labels: cpos,
+                negative_labels: Some(cneg),
                 depth: f.depth,
             },
             width,
@@ -328,6 +612,28 @@ impl CornellDataset {
     /// The dataset directory.
     pub fn root(&self) -> &Path {
         &self.root
+    }
+
+    /// The format it was read as (never [`DatasetFormat::Auto`]).
+    pub fn format(&self) -> DatasetFormat {
+        self.format
+    }
+
+    /// The id of the image called `name`: its [`GraspSample::name`] (`pcd0100`, Jacquard's
+    /// `N_ID`); Cornell also takes `0100`.
+    pub fn find(&self, name: &str) -> Result<ImageId> {
+        let unknown = || DataError::UnknownImage {
+            id: name.to_string(),
+            dir: self.root.clone(),
+        };
+        if let Some(id) = self.by_name.get(name) {
+            return Ok(*id);
+        }
+        if self.format == DatasetFormat::Cornell {
+            let id: ImageId = name.parse().map_err(|_| unknown())?;
+            return self.get(id).map(|s| s.id).map_err(|_| unknown());
+        }
+        Err(unknown())
     }
 
     /// The layout found.
@@ -356,7 +662,8 @@ impl CornellDataset {
             })
     }
 
-    /// z.txt's image → object map, when the dataset has one.
+    /// The image → object map: Cornell's z.txt, when the dataset has one; Jacquard's
+    /// folders (the object's description is its folder).
     pub fn objects(&self) -> Option<&ObjectMap> {
         self.objects.as_ref()
     }
@@ -391,6 +698,20 @@ impl CornellDataset {
         }
         Ok(())
     }
+}
+
+/// An image's size from its header, refused when smaller than the crop.
+fn checked_size(image: &Path, options: &OpenOptions) -> Result<(u32, u32)> {
+    let (width, height) = image_dimensions(image)?;
+    if width < options.min_image_size || height < options.min_image_size {
+        return Err(DataError::ImageTooSmall {
+            path: image.to_path_buf(),
+            width,
+            height,
+            min: options.min_image_size,
+        });
+    }
+    Ok((width, height))
 }
 
 /// Reads an image's size from its header, without decoding pixels.
@@ -428,17 +749,19 @@ impl GraspSample {
     }
 
     /// The raw depth image (metres) an input of `kind` reads: `None` for `rgb`, which never
-    /// opens a depth file; an error naming the missing `pcdNNNNd.tiff` when `kind` needs it
-    /// and the dataset has none for this image.
+    /// opens a depth file; an error naming the missing `pcdNNNNd.tiff` (Jacquard's
+    /// `N_ID_perfect_depth.tiff`) when `kind` needs it and the dataset has none for this image.
     pub fn depth_for(&self, kind: crate::depth::InputKind) -> Result<Option<DepthImage>> {
         if !kind.uses_depth() {
             return Ok(None);
         }
         let Some(path) = &self.files.depth else {
-            let expected = self
-                .files
-                .image
-                .with_file_name(format!("{}d.tiff", self.id));
+            let expected = self.files.image.with_file_name(match self.format {
+                DatasetFormat::Jacquard => {
+                    format!("{}{}", self.name, crate::jacquard::PERFECT_DEPTH_SUFFIX)
+                }
+                _ => format!("{}d.tiff", self.name),
+            });
             return Err(DataError::Input(format!(
                 "{}: no such depth image; data.input = \"{kind}\" reads one for every image",
                 expected.display()
@@ -448,28 +771,39 @@ impl GraspSample {
     }
 }
 
-/// Decodes a single-channel float32 TIFF depth image (ggcnn's `pcdNNNNd.tiff`).
+/// Decodes a single-channel float32 TIFF depth image (ggcnn's `pcdNNNNd.tiff`, Jacquard's
+/// `N_ID_perfect_depth.tiff`).
 pub fn load_depth(path: &Path) -> Result<DepthImage> {
-    let bad = |message: String| DataError::Depth {
+    let file = std::fs::File::open(path).map_err(DataError::io(path))?;
+    decode_depth(std::io::BufReader::new(file)).map_err(|message| DataError::Depth {
         path: path.to_path_buf(),
         message,
-    };
-    let file = std::fs::File::open(path).map_err(DataError::io(path))?;
-    let mut dec = tiff::decoder::Decoder::new(std::io::BufReader::new(file))
-        .map_err(|e| bad(e.to_string()))?;
-    let (width, height) = dec.dimensions().map_err(|e| bad(e.to_string()))?;
-    let color = dec.colortype().map_err(|e| bad(e.to_string()))?;
+    })
+}
+
+/// Decodes a single-channel float32 TIFF depth image from memory (an upload); the error says
+/// what is wrong with it.
+pub fn depth_from_tiff_bytes(bytes: &[u8]) -> std::result::Result<DepthImage, String> {
+    decode_depth(std::io::Cursor::new(bytes))
+}
+
+fn decode_depth<R: std::io::Read + std::io::Seek>(
+    reader: R,
+) -> std::result::Result<DepthImage, String> {
+    let mut dec = tiff::decoder::Decoder::new(reader).map_err(|e| e.to_string())?;
+    let (width, height) = dec.dimensions().map_err(|e| e.to_string())?;
+    let color = dec.colortype().map_err(|e| e.to_string())?;
     if color != tiff::ColorType::Gray(32) {
-        return Err(bad(format!(
+        return Err(format!(
             "expected a single-channel float32 depth image, found {color:?}"
-        )));
+        ));
     }
-    match dec.read_image().map_err(|e| bad(e.to_string()))? {
+    match dec.read_image().map_err(|e| e.to_string())? {
         tiff::decoder::DecodingResult::F32(data) => Ok(DepthImage {
             width,
             height,
             data,
         }),
-        _ => Err(bad("expected float32 samples".into())),
+        _ => Err("expected float32 samples".into()),
     }
 }

@@ -74,6 +74,22 @@ pub enum DataError {
         /// What is wrong.
         problem: RectLineProblem,
     },
+    /// A malformed line in a Jacquard `N_ID_grasps.txt` file.
+    #[error("{}:{line}: {problem}", path.display())]
+    GraspFile {
+        /// The grasp file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        problem: crate::jacquard::GraspLineProblem,
+    },
+    /// A Jacquard grasp file without a grasp line.
+    #[error("{}: no grasps (expected lines `x;y;theta;opening;jaw size`)", path.display())]
+    EmptyGraspFile {
+        /// The grasp file.
+        path: PathBuf,
+    },
     /// A rectangle file with no rectangle lines at all.
     #[error("{}: empty rectangle file (expected 4 lines `x y` per rectangle)", path.display())]
     EmptyRectFile {
@@ -88,8 +104,8 @@ pub enum DataError {
         /// Where the image was expected.
         expected: PathBuf,
     },
-    /// An image exists but one of its rectangle files does not.
-    #[error("{}: missing rectangle file for image {}", expected.display(), image.display())]
+    /// An image exists but one of its label files does not.
+    #[error("{}: missing label file for image {}", expected.display(), image.display())]
     MissingLabels {
         /// The image that was found.
         image: PathBuf,
@@ -116,7 +132,7 @@ pub enum DataError {
         /// The crop size it must hold.
         min: u32,
     },
-    /// The dataset directory does not look like a Cornell dataset.
+    /// The dataset directory does not look like a Cornell or Jacquard dataset.
     #[error("{}: {message}", dir.display())]
     Layout {
         /// The directory given.

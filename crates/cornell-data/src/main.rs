@@ -1,4 +1,4 @@
-//! `cornell-data`: inspect a Cornell dataset, generate a synthetic one, draw labels.
+//! `cornell-data`: inspect a Cornell or Jacquard dataset, generate a synthetic one, draw labels.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -9,15 +9,15 @@ use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
 use cornell_data::depth::{InputKind, prepare_depth};
 use cornell_data::draw::{NEGATIVE, POSITIVE, depth_picture, draw_grasp, grid};
 use cornell_data::split::{Folds, SplitConfig, SplitKind};
-use cornell_data::synth::{SynthConfig, write_dataset};
+use cornell_data::synth::{SynthConfig, write_dataset, write_jacquard_dataset};
 use cornell_data::z_file::read_z_file;
-use cornell_data::{CornellDataset, ImageId, Layout, OpenOptions, embedded_dataset_dir};
+use cornell_data::{DatasetFormat, GraspDataset, Layout, OpenOptions, embedded_dataset_dir};
 
 #[derive(Parser)]
 #[command(
     name = "cornell-data",
     version,
-    about = "Cornell Grasp Dataset tools for r2grasp"
+    about = "Cornell and Jacquard grasp dataset tools for r2grasp"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -28,9 +28,13 @@ struct Cli {
 enum Command {
     /// Count images, rectangles, dropped NaN rectangles and objects, and show the folds.
     Inspect {
-        /// Dataset folder (release layout 01..10 or flat). Default: the embedded data/cornell-synth.
+        /// Dataset folder (Cornell: release layout 01..10 or flat; Jacquard: object folders,
+        /// or part folders of them). Default: the embedded data/cornell-synth.
         #[arg(long)]
         dataset: Option<PathBuf>,
+        /// Dataset format: auto (detected from the file names), cornell or jacquard.
+        #[arg(long, default_value = "auto")]
+        format: DatasetFormat,
         /// Split to show the fold sizes of.
         #[arg(long, default_value = "image", value_parser = ["image", "object"])]
         split: String,
@@ -47,8 +51,15 @@ enum Command {
         #[arg(long)]
         verify: bool,
     },
-    /// Write a synthetic dataset in the exact Cornell format.
+    /// Write a synthetic dataset in the exact Cornell (or Jacquard) format.
     Synth {
+        /// cornell (release layout, 640x480, with z.txt) or jacquard (object folders of
+        /// N_ID_* files, --size square images).
+        #[arg(long, default_value = "cornell")]
+        format: DatasetFormat,
+        /// Image side of the jacquard format (Jacquard's is 1024).
+        #[arg(long, default_value_t = 1024)]
+        size: u32,
         /// Output folder (created; must be empty).
         #[arg(long)]
         out: PathBuf,
@@ -68,7 +79,10 @@ enum Command {
         /// Dataset folder. Default: the embedded data/cornell-synth.
         #[arg(long)]
         dataset: Option<PathBuf>,
-        /// Image id, e.g. pcd0100.
+        /// Dataset format: auto, cornell or jacquard.
+        #[arg(long, default_value = "auto")]
+        format: DatasetFormat,
+        /// Image name: Cornell's pcdNNNN, Jacquard's N_ID (the prefix of its files).
         #[arg(long)]
         id: String,
         /// Draw K training-augmented copies (plus the test-time crop first) instead of the original.
@@ -77,6 +91,15 @@ enum Command {
         /// Seed of the augmentation.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Centre crop of --augment (data.crop; the paper's 320 for Cornell).
+        #[arg(long, default_value_t = 320)]
+        crop: u32,
+        /// Training padding of --augment (data.pad).
+        #[arg(long, default_value_t = 50)]
+        pad: u32,
+        /// Largest training shift of --augment (data.max_shift).
+        #[arg(long, default_value_t = 50)]
+        max_shift: u32,
         /// Leave out the negatives.
         #[arg(long)]
         no_negatives: bool,
@@ -90,23 +113,28 @@ enum Command {
     },
 }
 
-fn open(dataset: Option<PathBuf>, z: Option<PathBuf>) -> Result<CornellDataset> {
+fn open(
+    dataset: Option<PathBuf>,
+    z: Option<PathBuf>,
+    format: DatasetFormat,
+) -> Result<GraspDataset> {
     let dir = dataset.unwrap_or_else(embedded_dataset_dir);
     if let Some(z) = &z {
         // Parse first so a bad z.txt is reported on its own.
         read_z_file(z)?;
     }
-    Ok(CornellDataset::open(
+    Ok(GraspDataset::open(
         &dir,
         &OpenOptions {
             z_file: z,
+            format,
             ..Default::default()
         },
     )?)
 }
 
 fn inspect(
-    ds: &CornellDataset,
+    ds: &GraspDataset,
     split: SplitKind,
     seed: u64,
     folds: usize,
@@ -114,9 +142,17 @@ fn inspect(
 ) -> Result<()> {
     let s = ds.stats();
     println!("dataset: {}", ds.root().display());
+    println!("format: {}", ds.format());
     match ds.layout() {
         Layout::Release { folders } => println!("layout: release folders {}", folders.join(" ")),
         Layout::Flat => println!("layout: flat"),
+        Layout::Jacquard { parts, objects } if parts.is_empty() => {
+            println!("layout: {objects} object folders");
+        }
+        Layout::Jacquard { parts, objects } => println!(
+            "layout: {objects} object folders in parts {}",
+            parts.join(" ")
+        ),
     }
     println!("images: {}", s.images);
     println!("positive rectangles: {}", s.positives);
@@ -132,12 +168,13 @@ fn inspect(
     {
         println!(
             "  {}: {} positive, {} negative dropped",
-            x.id, x.dropped_nan_pos, x.dropped_nan_neg
+            x.name, x.dropped_nan_pos, x.dropped_nan_neg
         );
     }
     println!("depth images: {}", s.with_depth);
     match (s.objects, ds.z_path()) {
         (Some(n), Some(p)) => println!("objects: {n} (from {})", p.display()),
+        (Some(n), None) => println!("objects: {n} (one per folder)"),
         _ => println!("objects: unknown (no z.txt)"),
     }
     let f = Folds::new(
@@ -164,16 +201,28 @@ fn inspect(
     Ok(())
 }
 
-fn show(
-    ds: &CornellDataset,
-    id: &str,
+/// What `show` draws.
+struct ShowOptions {
     augment: Option<usize>,
     seed: u64,
+    crop: u32,
+    pad: u32,
+    max_shift: u32,
     negatives: bool,
     input: InputKind,
-    out: &Path,
-) -> Result<()> {
-    let id: ImageId = id.parse().map_err(anyhow::Error::msg)?;
+}
+
+fn show(ds: &GraspDataset, id: &str, opts: &ShowOptions, out: &Path) -> Result<()> {
+    let ShowOptions {
+        augment,
+        seed,
+        crop,
+        pad,
+        max_shift,
+        negatives,
+        input,
+    } = *opts;
+    let id = ds.find(id)?;
     let sample = ds.get(id)?;
     let img = sample.load_image()?;
     let depth = sample
@@ -212,13 +261,19 @@ fn show(
         None => tile(img, depth.as_ref(), &sample.positives, neg),
         Some(0) => bail!("--augment needs at least 1 copy"),
         Some(k) => {
-            let aug = TrainAugment::default();
-            let test = TestTransform::default().transform().apply_with_depth(
-                &img,
-                depth.as_ref(),
-                &sample.positives,
-                neg,
-            )?;
+            let aug = TrainAugment {
+                crop,
+                pad,
+                max_shift,
+                ..TrainAugment::default()
+            };
+            let test = TestTransform {
+                crop,
+                ..TestTransform::default()
+            };
+            let test =
+                test.transform()
+                    .apply_with_depth(&img, depth.as_ref(), &sample.positives, neg)?;
             let mut tiles = vec![tile(
                 test.image,
                 test.depth.as_ref(),
@@ -255,16 +310,19 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Inspect {
             dataset,
+            format,
             split,
             z,
             seed,
             folds,
             verify,
         } => {
-            let ds = open(dataset, z)?;
+            let ds = open(dataset, z, format)?;
             inspect(&ds, split.parse()?, seed, folds, verify)
         }
         Command::Synth {
+            format,
+            size,
             out,
             images,
             seed,
@@ -273,16 +331,18 @@ fn run(cli: Cli) -> Result<()> {
             if poses_per_object == 0 {
                 bail!("--poses-per-object must be at least 1");
             }
-            let s = write_dataset(
-                &SynthConfig {
-                    images,
-                    seed,
-                    poses_per_object,
-                },
-                &out,
-            )?;
+            let config = SynthConfig {
+                images,
+                seed,
+                poses_per_object,
+            };
+            let s = match format {
+                DatasetFormat::Jacquard => write_jacquard_dataset(&config, size, &out)?,
+                DatasetFormat::Cornell => write_dataset(&config, &out)?,
+                DatasetFormat::Auto => bail!("--format is cornell or jacquard, not auto"),
+            };
             println!(
-                "wrote {} images of {} objects ({} positive, {} negative rectangles) to {}",
+                "wrote {} images of {} objects ({} positive, {} negative rectangles) to {} ({format} format)",
                 s.images,
                 s.objects,
                 s.positives,
@@ -293,15 +353,28 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Show {
             dataset,
+            format,
             id,
             augment,
             seed,
+            crop,
+            pad,
+            max_shift,
             no_negatives,
             input,
             out,
         } => {
-            let ds = open(dataset, None)?;
-            show(&ds, &id, augment, seed, !no_negatives, input, &out)
+            let ds = open(dataset, None, format)?;
+            let opts = ShowOptions {
+                augment,
+                seed,
+                crop,
+                pad,
+                max_shift,
+                negatives: !no_negatives,
+                input,
+            };
+            show(&ds, &id, &opts, &out)
         }
     }
 }

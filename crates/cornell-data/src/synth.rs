@@ -1,4 +1,5 @@
-//! A deterministic synthetic dataset in the exact Cornell format.
+//! A deterministic synthetic dataset in the exact Cornell format, or in Jacquard's
+//! ([`write_jacquard_dataset`]).
 //!
 //! Every image shows one object on a table-like background (640x480 PNG), with positive grasps
 //! across the object's narrow side and negatives along its long axis (an opening too small to
@@ -21,6 +22,10 @@ use grasp_geom::{GraspRect, Point, Similarity};
 use image::{Rgb, RgbImage};
 
 use crate::error::{DataError, Result};
+use crate::jacquard::{
+    GRASPS_SUFFIX, MASK_SUFFIX, PERFECT_DEPTH_SUFFIX, RGB_SUFFIX, STEREO_DEPTH_SUFFIX,
+    format_grasps_file,
+};
 use crate::rect_file::format_rect_file;
 use crate::rng::SplitMix64;
 use crate::z_file::{ObjectInfo, ObjectMap};
@@ -428,12 +433,59 @@ impl ObjectSpec {
     }
 }
 
+/// The frame a scene is drawn into: its size, how many pixels one unit of the objects' own
+/// frame covers, and the table's distance from the camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Canvas {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Pixels per object unit (Cornell's 640x480 frame: 1).
+    pub scale: f64,
+    /// The table's distance from the camera at the top row, metres.
+    pub table_top: f64,
+    /// How much farther the table is at the bottom row than at the top, metres.
+    pub table_rise: f64,
+}
+
+impl Canvas {
+    /// Cornell's frame: 640x480, the table 0.68 m from the camera at the top row to 0.74 m
+    /// at the bottom (a camera looking down at a slant, as Cornell's rig does).
+    pub const CORNELL: Canvas = Canvas {
+        width: WIDTH,
+        height: HEIGHT,
+        scale: 1.0,
+        table_top: 0.68,
+        table_rise: 0.06,
+    };
+
+    /// Jacquard's frame: `size` x `size` (the release's images are 1024x1024), objects drawn
+    /// `size / 400` times Cornell's size (they fill about as much of the frame as Jacquard's
+    /// do), the table 1.5 m below a camera looking straight down (Jacquard's perfect depth
+    /// lies within 1.4–1.9 m; see docs/depth-sources.md).
+    pub fn jacquard(size: u32) -> Canvas {
+        Canvas {
+            width: size,
+            height: size,
+            scale: f64::from(size) / 400.0,
+            table_top: 1.5,
+            table_rise: 0.0,
+        }
+    }
+
+    /// The table's distance from the camera at row `y`, metres.
+    fn table_depth(&self, y: u32) -> f64 {
+        self.table_top + self.table_rise * f64::from(y) / f64::from(self.height)
+    }
+}
+
 /// One generated image with its labels.
 #[derive(Debug, Clone)]
 pub struct Scene {
     /// The image id.
     pub id: ImageId,
-    /// The 640x480 image.
+    /// The image (640x480 on Cornell's canvas).
     pub image: RgbImage,
     /// Positive rectangles, image pixels.
     pub positives: Vec<GraspRect>,
@@ -445,9 +497,13 @@ pub struct Scene {
     pub kind: ShapeKind,
     /// The depth image (metres; 0 = hole).
     pub depth: DepthImage,
+    /// The depth image without sensor holes (what a renderer sees: Jacquard's perfect depth).
+    pub perfect_depth: DepthImage,
+    /// The object's pixels (255) against the rest (0), sampled at pixel centres.
+    pub mask: image::GrayImage,
 }
 
-fn background(seed: u64, image: usize, bg: usize) -> RgbImage {
+fn background(seed: u64, image: usize, bg: usize, canvas: &Canvas) -> RgbImage {
     let mut rng = SplitMix64::from_key(&[seed, 3, image as u64]);
     let (base, grain) = BACKGROUNDS[bg];
     let (f1, f2, phase) = (
@@ -456,45 +512,55 @@ fn background(seed: u64, image: usize, bg: usize) -> RgbImage {
         rng.uniform(0.0, std::f64::consts::TAU),
     );
     let light = rng.uniform(-0.08, 0.08);
-    RgbImage::from_fn(WIDTH, HEIGHT, |x, y| {
+    RgbImage::from_fn(canvas.width, canvas.height, |x, y| {
         let (xf, yf) = (f64::from(x), f64::from(y));
         // Wood-like grain: bands along x, wobbling slowly; smooth, so PNGs stay small.
         let g = 0.5 + 0.5 * (yf * f1 + 3.0 * (xf * f2 + phase).sin()).sin();
-        let l = 1.0 + light * (xf / f64::from(WIDTH) - 0.5);
+        let l = 1.0 + light * (xf / f64::from(canvas.width) - 0.5);
         let c =
             [0, 1, 2].map(|k| ((base[k] * (1.0 - g) + grain[k] * g) * l).clamp(0.0, 255.0) as u8);
         Rgb(c)
     })
 }
 
-/// Renders image number `index` (0-based) of a synthetic dataset.
+/// Renders image number `index` (0-based) of a synthetic Cornell dataset.
 pub fn render_scene(config: &SynthConfig, index: usize) -> Scene {
+    render_scene_on(config, index, &Canvas::CORNELL)
+}
+
+/// Renders image number `index` (0-based) of a synthetic dataset on `canvas`. On
+/// [`Canvas::CORNELL`] the bytes are those of [`render_scene`] (the embedded data's).
+pub fn render_scene_on(config: &SynthConfig, index: usize, canvas: &Canvas) -> Scene {
     let object = index / config.poses_per_object.max(1);
     let spec = ObjectSpec::generate(config.seed, object);
     let mut rng = SplitMix64::from_key(&[config.seed, 2, index as u64]);
     let bg = rng.below(BACKGROUNDS.len() as u64) as usize;
-    let mut img = background(config.seed, index, bg);
-    // Pose: near the image centre (inside the 320 centre crop), any orientation.
+    let mut img = background(config.seed, index, bg, canvas);
+    let (width, height, s) = (canvas.width, canvas.height, canvas.scale);
+    // Pose: near the image centre (inside the 320 centre crop on Cornell's canvas), any
+    // orientation.
     let extent = spec.extent();
     let room = (150.0 - extent).clamp(10.0, 50.0);
     let centre = Point::new(
-        320.0 + rng.uniform(-room, room),
-        240.0 + rng.uniform(-room, room),
+        f64::from(width / 2) + s * rng.uniform(-room, room),
+        f64::from(height / 2) + s * rng.uniform(-room, room),
     );
     let phi = rng.uniform(0.0, 2.0 * PI);
     let pose = Similarity::rotation_about(Point::new(0.0, 0.0), phi)
+        .then(&Similarity::scaling(s))
         .then(&Similarity::translation(centre.x, centre.y));
     let inv = pose.inverse();
+    let (shadow_dx, shadow_dy) = (4.0 * s, 5.0 * s);
 
     // Shadow (offset, darkening) then the object, both with 4x4 supersampled coverage.
-    let r = extent + 8.0;
+    let r = s * (extent + 8.0);
     let (x0, x1) = (
         (centre.x - r).max(0.0) as u32,
-        ((centre.x + r + 6.0).min(f64::from(WIDTH))) as u32,
+        ((centre.x + r + 6.0 * s).min(f64::from(width))) as u32,
     );
     let (y0, y1) = (
         (centre.y - r).max(0.0) as u32,
-        ((centre.y + r + 6.0).min(f64::from(HEIGHT))) as u32,
+        ((centre.y + r + 6.0 * s).min(f64::from(height))) as u32,
     );
     const SS: usize = 4;
     for y in y0..y1 {
@@ -514,7 +580,8 @@ pub fn render_scene(config: &SynthConfig, index: usize) -> Scene {
                         for k in 0..3 {
                             acc[k] += c[k];
                         }
-                    } else if spec.contains(inv.apply(Point::new(p.x - 4.0, p.y - 5.0))) {
+                    } else if spec.contains(inv.apply(Point::new(p.x - shadow_dx, p.y - shadow_dy)))
+                    {
                         shadow += 1;
                     }
                 }
@@ -533,6 +600,21 @@ pub fn render_scene(config: &SynthConfig, index: usize) -> Scene {
         }
     }
     let place = |rs: &[GraspRect]| rs.iter().map(|r| r.transformed(&pose)).collect::<Vec<_>>();
+    let depth_of = |holes| {
+        render_depth(
+            config.seed,
+            index,
+            &spec,
+            &inv,
+            object_height(config.seed, object),
+            canvas,
+            holes,
+        )
+    };
+    let mask = image::GrayImage::from_fn(width, height, |x, y| {
+        let p = Point::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
+        image::Luma([if spec.contains(inv.apply(p)) { 255 } else { 0 }])
+    });
     Scene {
         id: ImageId(FIRST_ID + index as u32),
         image: img,
@@ -544,20 +626,10 @@ pub fn render_scene(config: &SynthConfig, index: usize) -> Scene {
             background: bg as u32,
         },
         kind: spec.kind,
-        depth: render_depth(
-            config.seed,
-            index,
-            &spec,
-            &inv,
-            object_height(config.seed, object),
-        ),
+        depth: depth_of(true),
+        perfect_depth: depth_of(false),
+        mask,
     }
-}
-
-/// The table's distance from the camera at row `y`, metres: 0.68 m at the top row to 0.74 m at
-/// the bottom (a camera looking down at a slant, as Cornell's rig does).
-fn table_depth(y: u32) -> f64 {
-    0.68 + 0.06 * f64::from(y) / f64::from(HEIGHT)
 }
 
 /// Depth in a sensor's 0.5 mm steps (this also keeps the TIFFs small).
@@ -572,16 +644,19 @@ fn object_height(seed: u64, object: usize) -> f64 {
 }
 
 /// The depth image of a scene: the table plane, the object's flat top `height` nearer the
-/// camera (sampled at pixel centres: a sensor does not blend an edge), and holes (0) where a
-/// structured-light sensor has none: the object's shadow, offset as the colour image's, and
-/// two small dropouts on the table.
+/// camera (sampled at pixel centres: a sensor does not blend an edge), and, with `holes`,
+/// zeros where a structured-light sensor has none: the object's shadow, offset as the colour
+/// image's, and two small dropouts on the table.
 fn render_depth(
     seed: u64,
     index: usize,
     spec: &ObjectSpec,
     inv: &Similarity,
     height: f64,
+    canvas: &Canvas,
+    holes: bool,
 ) -> DepthImage {
+    let (width, rows, s) = (canvas.width, canvas.height, canvas.scale);
     let mut rng = SplitMix64::from_key(&[seed, 6, index as u64]);
     let dropouts: Vec<(u32, u32, u32, u32)> = (0..2)
         .map(|_| {
@@ -589,32 +664,33 @@ fn render_depth(
                 rng.int_inclusive(3, 12) as u32,
                 rng.int_inclusive(3, 12) as u32,
             );
-            let x = rng.int_inclusive(0, i64::from(WIDTH - w)) as u32;
-            let y = rng.int_inclusive(0, i64::from(HEIGHT - h)) as u32;
+            let x = rng.int_inclusive(0, i64::from(width - w)) as u32;
+            let y = rng.int_inclusive(0, i64::from(rows - h)) as u32;
             (x, y, w, h)
         })
         .collect();
-    let mut data = Vec::with_capacity((WIDTH * HEIGHT) as usize);
-    for y in 0..HEIGHT {
-        for x in 0..WIDTH {
+    let mut data = Vec::with_capacity((width * rows) as usize);
+    for y in 0..rows {
+        for x in 0..width {
             let p = Point::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
             let d = if spec.contains(inv.apply(p)) {
-                quantised(table_depth(y) - height)
-            } else if spec.contains(inv.apply(Point::new(p.x - 4.0, p.y - 5.0)))
-                || dropouts
-                    .iter()
-                    .any(|&(dx, dy, w, h)| (dx..dx + w).contains(&x) && (dy..dy + h).contains(&y))
+                quantised(canvas.table_depth(y) - height)
+            } else if holes
+                && (spec.contains(inv.apply(Point::new(p.x - 4.0 * s, p.y - 5.0 * s)))
+                    || dropouts.iter().any(|&(dx, dy, w, h)| {
+                        (dx..dx + w).contains(&x) && (dy..dy + h).contains(&y)
+                    }))
             {
                 0.0
             } else {
-                quantised(table_depth(y))
+                quantised(canvas.table_depth(y))
             };
             data.push(d);
         }
     }
     DepthImage {
-        width: WIDTH,
-        height: HEIGHT,
+        width,
+        height: rows,
         data,
     }
 }
@@ -656,9 +732,7 @@ fn write_png(img: &RgbImage, path: &Path) -> Result<()> {
     })
 }
 
-/// Writes a synthetic dataset to `out` (created; must be empty or absent) in the release
-/// layout, with z.txt at its root.
-pub fn write_dataset(config: &SynthConfig, out: &Path) -> Result<SynthSummary> {
+fn check_empty(config: &SynthConfig, out: &Path) -> Result<()> {
     // Ids are four digits (pcd0100 … pcd9999), as in Cornell.
     if config.images == 0 || config.images > (10_000 - FIRST_ID) as usize {
         return Err(DataError::Layout {
@@ -680,6 +754,13 @@ pub fn write_dataset(config: &SynthConfig, out: &Path) -> Result<SynthSummary> {
             });
         }
     }
+    Ok(())
+}
+
+/// Writes a synthetic dataset to `out` (created; must be empty or absent) in the release
+/// layout, with z.txt at its root.
+pub fn write_dataset(config: &SynthConfig, out: &Path) -> Result<SynthSummary> {
+    check_empty(config, out)?;
     let mut summary = SynthSummary::default();
     let mut z = String::new();
     for index in 0..config.images {
@@ -705,6 +786,69 @@ pub fn write_dataset(config: &SynthConfig, out: &Path) -> Result<SynthSummary> {
     summary.objects = config.images.div_ceil(config.poses_per_object.max(1));
     let zpath = out.join("z.txt");
     std::fs::write(&zpath, z).map_err(DataError::io(&zpath))?;
+    Ok(summary)
+}
+
+/// The folder name of synthetic object `object`: 32 hex digits from the seed, as ShapeNet's
+/// model ids look (so the folders do not sort in object order, as Jacquard's do not).
+pub fn jacquard_object_id(seed: u64, object: usize) -> String {
+    let mut rng = SplitMix64::from_key(&[seed, 7, object as u64]);
+    format!("{:016x}{:016x}", rng.next_u64(), rng.next_u64())
+}
+
+/// Writes a synthetic dataset to `out` (created; must be empty or absent) in Jacquard's layout:
+/// one folder per object ([`jacquard_object_id`]) holding, per scene `N` (0 to
+/// `poses_per_object − 1`), `N_ID_RGB.png`, `N_ID_perfect_depth.tiff` (no holes),
+/// `N_ID_stereo_depth.tiff` (with the sensor holes), `N_ID_mask.png` and `N_ID_grasps.txt`
+/// (the positives, the first repeated with a 1.5x jaw size as Jacquard repeats grasps with
+/// other jaw sizes). Images are `size` x `size` (Jacquard's are 1024). Jacquard has no negatives,
+/// so the summary counts none.
+pub fn write_jacquard_dataset(config: &SynthConfig, size: u32, out: &Path) -> Result<SynthSummary> {
+    check_empty(config, out)?;
+    if !(320..=4096).contains(&size) {
+        return Err(DataError::Layout {
+            dir: out.to_path_buf(),
+            message: format!("asked for {size} px images; the generator writes 320 to 4096"),
+        });
+    }
+    let canvas = Canvas::jacquard(size);
+    let per_object = config.poses_per_object.max(1);
+    let mut summary = SynthSummary::default();
+    for index in 0..config.images {
+        let scene = render_scene_on(config, index, &canvas);
+        let object = jacquard_object_id(config.seed, index / per_object);
+        let folder = out.join(&object);
+        std::fs::create_dir_all(&folder).map_err(DataError::io(&folder))?;
+        let prefix = folder.join(format!("{}_{object}", index % per_object));
+        let file = |suffix: &str| {
+            let mut p = prefix.clone().into_os_string();
+            p.push(suffix);
+            std::path::PathBuf::from(p)
+        };
+        write_png(&scene.image, &file(RGB_SUFFIX))?;
+        write_depth_tiff(&scene.perfect_depth, &file(PERFECT_DEPTH_SUFFIX))?;
+        write_depth_tiff(&scene.depth, &file(STEREO_DEPTH_SUFFIX))?;
+        let mask = file(MASK_SUFFIX);
+        scene.mask.save(&mask).map_err(|e| DataError::Io {
+            path: mask.clone(),
+            source: std::io::Error::other(e),
+        })?;
+        let mut grasps = scene.positives.clone();
+        if let Some(first) = scene.positives.first() {
+            grasps.insert(
+                1,
+                GraspRect {
+                    h: first.h * 1.5,
+                    ..*first
+                },
+            );
+        }
+        let labels = file(GRASPS_SUFFIX);
+        std::fs::write(&labels, format_grasps_file(&grasps)).map_err(DataError::io(&labels))?;
+        summary.images += 1;
+        summary.positives += grasps.len();
+    }
+    summary.objects = config.images.div_ceil(per_object);
     Ok(summary)
 }
 
@@ -819,7 +963,7 @@ mod tests {
             assert!((50..20_000).contains(&holes), "scene {i}: {holes} holes");
             for r in &scene.positives {
                 let (x, y) = (r.cx as u32, r.cy as u32);
-                let expected = quantised(table_depth(y) - height);
+                let expected = quantised(Canvas::CORNELL.table_depth(y) - height);
                 assert!(
                     at(x, y) == expected || at(x, y) == 0.0,
                     "scene {i} at {x},{y}: {}",
@@ -827,7 +971,7 @@ mod tests {
                 );
             }
             // A corner of the image is table.
-            assert_eq!(at(2, 470), quantised(table_depth(470)));
+            assert_eq!(at(2, 470), quantised(Canvas::CORNELL.table_depth(470)));
             let path = dir
                 .path()
                 .join(scene.id.release_folder())
@@ -880,7 +1024,7 @@ mod tests {
         };
         for i in 0..6 {
             let s = render_scene(&cfg, i);
-            let plain = background(cfg.seed, i, s.object.background as usize);
+            let plain = background(cfg.seed, i, s.object.background as usize, &Canvas::CORNELL);
             let changed = s
                 .positives
                 .iter()

@@ -4,7 +4,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use cornell_data::{CornellDataset, DataError, Layout, OpenOptions};
+use cornell_data::{DataError, GraspDataset, Layout, OpenOptions};
 use image::{Rgb, RgbImage};
 
 const GOOD: &str = "253 319.7 \r\n309 324 \r\n307 350 \r\n251 345.7\r\n";
@@ -19,8 +19,8 @@ fn write_sample(dir: &Path, id: &str) {
     fs::write(dir.join(format!("{id}cneg.txt")), GOOD).unwrap();
 }
 
-fn open(dir: &Path) -> Result<CornellDataset, DataError> {
-    CornellDataset::open(dir, &OpenOptions::default())
+fn open(dir: &Path) -> Result<GraspDataset, DataError> {
+    GraspDataset::open(dir, &OpenOptions::default())
 }
 
 fn message(dir: &Path) -> String {
@@ -116,7 +116,7 @@ fn missing_image_and_missing_labels_are_named() {
     fs::remove_file(u.path().join("pcd0100cneg.txt")).unwrap();
     let m = message(u.path());
     assert!(
-        m.contains("pcd0100cneg.txt: missing rectangle file for image"),
+        m.contains("pcd0100cneg.txt: missing label file for image"),
         "{m}"
     );
 }
@@ -158,7 +158,8 @@ fn empty_missing_and_wrong_directories_say_what_was_expected() {
     let t = tempfile::tempdir().unwrap();
     let m = message(t.path());
     assert!(
-        m.contains("no Cornell images found: expected pcdNNNNr.png with pcdNNNNcpos.txt"),
+        m.contains("no Cornell or Jacquard images found: expected Cornell's pcdNNNNr.png with pcdNNNNcpos.txt")
+            && m.contains("or Jacquard's object folders of N_ID_RGB.png with N_ID_grasps.txt"),
         "{m}"
     );
     fs::write(t.path().join("readme.txt"), "hello").unwrap();

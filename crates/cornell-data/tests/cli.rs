@@ -116,7 +116,7 @@ fn show_draws_depth_beside_the_colour_image() {
     // Two 640x480 tiles with 4 px gaps.
     assert!(out.contains("(1292x488)"), "{out}");
     let img = image::open(&png).unwrap().to_rgb8();
-    let ds = cornell_data::CornellDataset::open(
+    let ds = cornell_data::GraspDataset::open(
         &cornell_data::embedded_dataset_dir(),
         &Default::default(),
     )
@@ -147,4 +147,94 @@ fn show_draws_depth_beside_the_colour_image() {
         png.to_str().unwrap(),
     ]);
     assert!(!ok && err.contains("unknown input `rgb-d`"), "{err}");
+}
+
+/// `synth --format jacquard`, then `inspect` and `show` on it with the format detected: the
+/// label picture of a Jacquard scene, its rectangles drawn where the grasp file puts them.
+#[test]
+fn jacquard_synth_inspect_and_show() {
+    let t = tempfile::tempdir().unwrap();
+    let dir = t.path().join("jq");
+    let d = dir.to_str().unwrap();
+    let (ok, out, err) = run(&[
+        "synth",
+        "--format",
+        "jacquard",
+        "--size",
+        "480",
+        "--out",
+        d,
+        "--images",
+        "4",
+        "--poses-per-object",
+        "2",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.starts_with("wrote 4 images of 2 objects") && out.contains("(jacquard format)"),
+        "{out}"
+    );
+    let (ok, out, err) = run(&[
+        "inspect",
+        "--dataset",
+        d,
+        "--split",
+        "object",
+        "--folds",
+        "2",
+        "--verify",
+    ]);
+    assert!(ok, "{err}");
+    for line in [
+        "format: jacquard",
+        "layout: 2 object folders",
+        "objects: 2 (one per folder)",
+        "depth images: 4",
+        "negative rectangles: 0",
+    ] {
+        assert!(out.contains(line), "{line}: {out}");
+    }
+    assert!(
+        out.contains("object-wise folds (seed 0, numbered 1..2): 2 / 2 images"),
+        "{out}"
+    );
+    let object = cornell_data::synth::jacquard_object_id(0, 1);
+    let png = t.path().join("jq.png");
+    let id = format!("1_{object}");
+    let (ok, out, err) = run(&[
+        "show",
+        "--dataset",
+        d,
+        "--id",
+        &id,
+        "--input",
+        "rgbd",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("(972x488)"), "{out}");
+    let (ok, _, err) = run(&[
+        "show",
+        "--dataset",
+        d,
+        "--id",
+        "pcd0100",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("no image `pcd0100`"), "{err}");
+    let (ok, _, err) = run(&[
+        "synth",
+        "--format",
+        "auto",
+        "--out",
+        t.path().join("x").to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("cornell or jacquard"), "{err}");
+    let (ok, _, err) = run(&["inspect", "--dataset", d, "--format", "jpeg"]);
+    assert!(
+        !ok && err.contains("unknown dataset format `jpeg`"),
+        "{err}"
+    );
 }

@@ -7,12 +7,12 @@
 
 use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
 use cornell_data::split::{Folds, SplitConfig, SplitKind};
-use cornell_data::{CornellDataset, ImageId, Layout, OpenOptions, cornell_sample_from_env};
+use cornell_data::{GraspDataset, ImageId, Layout, OpenOptions, cornell_sample_from_env};
 use grasp_geom::{GraspRect, rotated_iou};
 
-fn open() -> Option<CornellDataset> {
+fn open() -> Option<GraspDataset> {
     let dir = cornell_sample_from_env()?;
-    Some(CornellDataset::open(&dir, &OpenOptions::default()).expect("the real sample opens"))
+    Some(GraspDataset::open(&dir, &OpenOptions::default()).expect("the real sample opens"))
 }
 
 #[test]
@@ -48,7 +48,7 @@ fn rectangle_fit_reproduces_the_labelled_corners() {
     let Some(ds) = open() else { return };
     let (mut ccw, mut cw, mut worst) = (0, 0, 0.0f64);
     for s in ds.samples() {
-        let file = cornell_data::rect_file::read_rect_file(&s.files.cpos).unwrap();
+        let file = cornell_data::rect_file::read_rect_file(&s.files.labels).unwrap();
         for (rect, corners) in file.rects.iter().zip(&file.corners) {
             // Cornell labels are near-rectangles: our corners land within 2 px of theirs
             // (for either winding, the fit keeps p0 → p1; compare as unordered sets).

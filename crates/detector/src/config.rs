@@ -6,6 +6,7 @@
 //! accepted where a float is expected), then the merged tree is deserialised. `--set
 //! a.b=VALUE` goes through the same merge, `VALUE` parsed as TOML (bare words as strings).
 
+use cornell_data::DatasetFormat;
 use cornell_data::depth::InputKind;
 use cornell_data::split::SplitKind;
 use r2cnn_model::backend::DeviceSpec;
@@ -19,6 +20,9 @@ use toml::Value;
 pub struct DataConfig {
     /// Dataset folder; empty = the embedded `data/cornell-synth`.
     pub dataset: String,
+    /// `auto` (detected from the file names), `cornell` or `jacquard`.
+    #[serde(with = "by_name")]
+    pub format: DatasetFormat,
     /// What the network reads: `rgb` (the paper's), `rgd` (blue replaced by depth), `rgbd`,
     /// `depth` (see `cornell_data::depth`).
     #[serde(with = "by_name")]
@@ -221,6 +225,7 @@ impl Default for TrainConfig {
         TrainConfig {
             data: DataConfig {
                 dataset: String::new(),
+                format: DatasetFormat::Auto,
                 input: InputKind::Rgb,
                 split: SplitKind::Image,
                 fold: 1,

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use cornell_data::split::{Folds, SplitConfig};
-use cornell_data::{CornellDataset, ImageId, OpenOptions, embedded_dataset_dir};
+use cornell_data::{GraspDataset, ImageId, OpenOptions, embedded_dataset_dir};
 
 use crate::config::TrainConfig;
 
@@ -20,13 +20,15 @@ pub fn dataset_dir(configured: &str) -> PathBuf {
     }
 }
 
-/// Opens `data.dataset` (images smaller than the crop, `data.crop`, are refused by name).
-pub fn open_dataset(cfg: &TrainConfig) -> Result<CornellDataset> {
-    Ok(CornellDataset::open(
+/// Opens `data.dataset` in `data.format` (detected by default; images smaller than the crop,
+/// `data.crop`, are refused by name).
+pub fn open_dataset(cfg: &TrainConfig) -> Result<GraspDataset> {
+    Ok(GraspDataset::open(
         &dataset_dir(&cfg.data.dataset),
         &OpenOptions {
             min_image_size: cfg.data.crop,
             z_file: None,
+            format: cfg.data.format,
         },
     )?)
 }
@@ -34,7 +36,7 @@ pub fn open_dataset(cfg: &TrainConfig) -> Result<CornellDataset> {
 /// One fold of the configured dataset: which images train and which test.
 pub struct Fold {
     /// The opened dataset.
-    pub dataset: CornellDataset,
+    pub dataset: GraspDataset,
     /// Training images (at most `data.max_train_images` when that is set).
     pub train: Vec<ImageId>,
     /// Test images (at most `data.max_test_images` when that is set).

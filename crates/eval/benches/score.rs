@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use cornell_data::{CornellDataset, OpenOptions, embedded_dataset_dir};
+use cornell_data::{GraspDataset, OpenOptions, embedded_dataset_dir};
 use eval::predictions::{ImagePredictions, PredictedGrasp, Predictions};
 use eval::runner::median;
 use eval::score::{Protocol, Scope, score};
@@ -15,7 +15,7 @@ fn main() {
     let dir = std::env::var_os("CORNELL_SAMPLE")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(embedded_dataset_dir);
-    let ds = CornellDataset::open(&dir, &OpenOptions::default()).expect("dataset");
+    let ds = GraspDataset::open(&dir, &OpenOptions::default()).expect("dataset");
     // One prediction per image: its first positive turned by 20° and shifted by 5 px, so
     // both outcomes occur.
     let preds = Predictions {

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use cornell_data::jacquard::{self, JacquardFile};
 use detector::Detector;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
@@ -17,8 +18,8 @@ use crate::render::overlay;
 pub const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
 
 /// The image files `args` name: each file as given, each folder searched recursively for
-/// [`IMAGE_EXTENSIONS`] (sorted by path). Cornell's depth images (`*d.tiff`) and label
-/// files are not images here. A missing path is an error naming it.
+/// [`IMAGE_EXTENSIONS`] (sorted by path). Depth images (`.tiff`), label files and Jacquard's
+/// object masks (`N_ID_mask.png`) are not images here. A missing path is an error naming it.
 pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
         let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -28,12 +29,17 @@ pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
             .with_context(|| format!("reading the folder {}", dir.display()))?;
         entries.sort();
         for p in entries {
+            let jacquard_mask = p
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(jacquard::classify_name)
+                .is_some_and(|(_, kind)| kind == JacquardFile::Mask);
             if p.is_dir() {
                 walk(&p, out)?;
-            } else if p
-                .extension()
-                .and_then(|e| e.to_str())
-                .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+            } else if !jacquard_mask
+                && p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
             {
                 out.push(p);
             }
@@ -63,9 +69,16 @@ pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// The predictions id of an image file: Cornell's `pcdNNNNr.png` is `pcdNNNN` (what `eval
-/// score` matches against a dataset), any other name its file stem.
+/// The predictions id of an image file: Cornell's `pcdNNNNr.png` is `pcdNNNN` and Jacquard's
+/// `N_ID_RGB.png` is `N_ID` (the names `eval score` matches against a dataset), any other
+/// name its file stem.
 pub fn image_id(path: &Path) -> String {
+    let name = path
+        .file_name()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    if let Some((scene, JacquardFile::Rgb)) = jacquard::classify_name(&name) {
+        return scene.to_string();
+    }
     let stem = path
         .file_stem()
         .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
@@ -173,15 +186,20 @@ pub fn detect_images(
     })
 }
 
-/// The depth image Cornell keeps beside a colour image: `pcdNNNNd.tiff` for `pcdNNNNr.png`
-/// (a network that reads depth needs it for every image).
+/// The depth image a dataset keeps beside a colour image: Cornell's `pcdNNNNd.tiff` for
+/// `pcdNNNNr.png`, Jacquard's `N_ID_perfect_depth.tiff` for `N_ID_RGB.png` (a network that
+/// reads depth needs it for every image).
 pub fn depth_beside(image: &Path) -> Result<PathBuf> {
     let name = image.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    if let Some((scene, JacquardFile::Rgb)) = jacquard::classify_name(name) {
+        return Ok(image.with_file_name(format!("{scene}{}", jacquard::PERFECT_DEPTH_SUFFIX)));
+    }
     match name.strip_suffix("r.png") {
         Some(stem) => Ok(image.with_file_name(format!("{stem}d.tiff"))),
         None => anyhow::bail!(
-            "{}: this network reads depth, found beside a Cornell image pcdNNNNr.png as pcdNNNNd.tiff; \
-             give the depth with --depth (one image)",
+            "{}: this network reads depth, found beside a Cornell image pcdNNNNr.png as pcdNNNNd.tiff \
+             or a Jacquard image N_ID_RGB.png as N_ID_perfect_depth.tiff; give the depth with --depth \
+             (one image)",
             image.display()
         ),
     }
@@ -198,6 +216,19 @@ mod tests {
         // Not Cornell's pattern: kept whole.
         assert_eq!(image_id(Path::new("pcd01r.png")), "pcd01r");
         assert_eq!(image_id(Path::new("pcdabcdr.png")), "pcdabcdr");
+        assert_eq!(image_id(Path::new("jq/1a2b/3_1a2b_RGB.png")), "3_1a2b");
+        assert_eq!(
+            image_id(Path::new("jq/1a2b/3_1a2b_mask.png")),
+            "3_1a2b_mask"
+        );
+        assert_eq!(
+            depth_beside(Path::new("jq/1a2b/3_1a2b_RGB.png")).unwrap(),
+            Path::new("jq/1a2b/3_1a2b_perfect_depth.tiff")
+        );
+        assert_eq!(
+            depth_beside(Path::new("01/pcd0100r.png")).unwrap(),
+            Path::new("01/pcd0100d.tiff")
+        );
     }
 
     #[test]
@@ -205,7 +236,13 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let sub = dir.path().join("01");
         std::fs::create_dir(&sub).unwrap();
-        for name in ["pcd0101r.png", "pcd0101d.tiff", "pcd0101cpos.txt", "b.JPG"] {
+        for name in [
+            "pcd0101r.png",
+            "pcd0101d.tiff",
+            "pcd0101cpos.txt",
+            "b.JPG",
+            "0_ab_mask.png",
+        ] {
             std::fs::write(sub.join(name), b"x").unwrap();
         }
         std::fs::write(dir.path().join("a.jpeg"), b"x").unwrap();

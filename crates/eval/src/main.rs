@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use cornell_data::split::SplitKind;
-use cornell_data::{CornellDataset, OpenOptions, embedded_dataset_dir};
+use cornell_data::{GraspDataset, OpenOptions, embedded_dataset_dir};
 use detector::fold::dataset_dir;
 use detector::{Detector, Which};
 use eval::crossval::{cross_validate, crossval_report};
@@ -75,7 +75,7 @@ enum Command {
 /// The options of `eval score`.
 #[derive(clap::Args, Debug)]
 struct ScoreArgs {
-    /// Cornell dataset folder (default: the embedded data/cornell-synth).
+    /// Dataset folder, Cornell or Jacquard (default: the embedded data/cornell-synth).
     #[arg(long)]
     dataset: Option<PathBuf>,
     /// The predictions JSON file.
@@ -115,7 +115,7 @@ struct RunArgs {
     /// Another split than the run's (`image` or `object`).
     #[arg(long)]
     split: Option<SplitKind>,
-    /// Another dataset than the run's (a Cornell-format folder): its fold's test images, or
+    /// Another dataset than the run's (a Cornell or Jacquard folder): its fold's test images, or
     /// every image with --all.
     #[arg(long)]
     dataset: Option<PathBuf>,
@@ -153,7 +153,7 @@ struct DetectArgs {
     #[arg(long, required_unless_present = "images", conflicts_with = "images")]
     image: Option<PathBuf>,
     /// Images and folders (searched recursively for .png, .jpg, .jpeg): every image's grasps
-    /// into --predictions, in the format `eval score` reads (ids: Cornell's pcdNNNN, else the
+    /// into --predictions, in the format `eval score` reads (ids: Cornell's pcdNNNN, Jacquard's N_ID, else the
     /// file stem), with a progress bar.
     #[arg(long, num_args = 1.., requires = "predictions")]
     images: Vec<PathBuf>,
@@ -164,7 +164,8 @@ struct DetectArgs {
     #[arg(long, requires = "images")]
     overlays: Option<PathBuf>,
     /// With --image: its depth image (float32 TIFF, metres), for a network that reads depth
-    /// (data.input rgd, rgbd or depth). Default: pcdNNNNd.tiff beside pcdNNNNr.png.
+    /// (data.input rgd, rgbd or depth). Default: pcdNNNNd.tiff beside pcdNNNNr.png,
+    /// N_ID_perfect_depth.tiff beside Jacquard's N_ID_RGB.png.
     #[arg(long, conflicts_with = "images")]
     depth: Option<PathBuf>,
     /// With --image: draw the grasps into this PNG.
@@ -223,7 +224,7 @@ struct ExportArgs {
 /// The options of `eval gallery`.
 #[derive(clap::Args, Debug)]
 struct GalleryArgs {
-    /// Cornell dataset folder (default: the embedded data).
+    /// Dataset folder, Cornell or Jacquard (default: the embedded data).
     #[arg(long)]
     dataset: Option<PathBuf>,
     /// The predictions JSON file.
@@ -276,7 +277,7 @@ struct CrossvalArgs {
 /// The options of `eval table1`.
 #[derive(clap::Args, Debug)]
 struct Table1Args {
-    /// Cornell dataset folder (not needed with --tiny or --report).
+    /// Dataset folder, Cornell or Jacquard (not needed with --tiny or --report).
     #[arg(long)]
     dataset: Option<PathBuf>,
     /// Folder with the table1-*.toml overlays.
@@ -308,13 +309,13 @@ struct Table1Args {
     report: bool,
 }
 
-fn open_dataset(dir: Option<&Path>, min_size: u32) -> Result<CornellDataset> {
+fn open_dataset(dir: Option<&Path>, min_size: u32) -> Result<GraspDataset> {
     let dir = dir.map_or_else(embedded_dataset_dir, Path::to_path_buf);
-    Ok(CornellDataset::open(
+    Ok(GraspDataset::open(
         &dir,
         &OpenOptions {
             min_image_size: min_size,
-            z_file: None,
+            ..Default::default()
         },
     )?)
 }
@@ -620,7 +621,7 @@ fn gallery_command(args: GalleryArgs) -> Result<()> {
     let ids: Vec<_> = preds
         .images
         .iter()
-        .filter_map(|i| i.id.parse().ok())
+        .filter_map(|i| ds.find(&i.id).ok())
         .collect();
     let report = score(
         &ds,

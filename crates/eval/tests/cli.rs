@@ -3,13 +3,13 @@
 
 mod common;
 
-use common::{eval, tiny_run};
+use common::{eval, root, tiny_run};
 
 #[test]
 fn score_prints_accuracy_and_the_protocols_table() {
     let dir = tempfile::tempdir().unwrap();
     // Predictions = the first positive of every embedded image, except pcd0100 (missing).
-    let ds = cornell_data::CornellDataset::open(
+    let ds = cornell_data::GraspDataset::open(
         &cornell_data::embedded_dataset_dir(),
         &Default::default(),
     )
@@ -447,4 +447,116 @@ fn tiny_table1_reproduction() {
             );
         }
     }
+}
+
+/// Jacquard-format data end to end: the synthetic generator's Jacquard set (object folders of
+/// `N_ID_*` files, found by layout detection), an RGB-D network trained on it object-wise,
+/// `eval run` on its test fold (ids `N_ID`), `eval score` of those predictions against the
+/// dataset (the same correct count), and `eval detect` on the folder, each image's perfect depth
+/// found beside it and the object masks left out.
+#[test]
+fn jacquard_data_trains_runs_and_scores_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("jq");
+    cornell_data::synth::write_jacquard_dataset(
+        &cornell_data::synth::SynthConfig {
+            images: 10,
+            seed: 2,
+            poses_per_object: 2,
+        },
+        480,
+        &data,
+    )
+    .unwrap();
+    let d = data.to_str().unwrap();
+    let cfg = detector::config::TrainConfig::default()
+        .overlay_file(&root().join("configs/ci-smoke.toml"))
+        .unwrap();
+    let mut cfg = cfg;
+    for s in [
+        format!("data.dataset={d:?}"),
+        "data.input=rgbd".into(),
+        "data.crop=480".into(),
+        "data.pad=75".into(),
+        "data.max_shift=75".into(),
+        "data.split=object".into(),
+        "data.fold=2".into(),
+        "run.max_steps=2".into(),
+    ] {
+        cfg = cfg.set(&s).unwrap();
+    }
+    let run = dir.path().join("run");
+    train::run::run(
+        &cfg,
+        &train::run::RunOptions {
+            out_dir: run.clone(),
+            start: train::run_dir::Start::Fresh,
+            quiet: true,
+        },
+    )
+    .unwrap();
+    let r = run.to_str().unwrap();
+    let (ok, out, err) = eval(&["run", "--checkpoint", r, "--warmup", "0"]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("fold 2 (object-wise) test") && out.contains("/2)"),
+        "{out}"
+    );
+    let preds = eval::predictions::Predictions::read(&run.join("predictions.json")).unwrap();
+    let ds = cornell_data::GraspDataset::open(&data, &Default::default()).unwrap();
+    assert_eq!(preds.images.len(), 2);
+    for p in &preds.images {
+        let s = ds.get(ds.find(&p.id).unwrap()).unwrap();
+        assert!(
+            s.files.image.ends_with(format!("{}_RGB.png", p.id)),
+            "{}",
+            p.id
+        );
+    }
+    let (ok, out2, err) = eval(&[
+        "score",
+        "--dataset",
+        d,
+        "--predictions",
+        run.join("predictions.json").to_str().unwrap(),
+        "--fold",
+        "2",
+        "--split",
+        "object",
+    ]);
+    assert!(ok, "{err}");
+    let correct = |s: &str| {
+        let l = s.lines().find(|l| l.starts_with("accuracy:")).unwrap();
+        l[l.find('(').unwrap() + 1..l.find('/').unwrap()].to_string()
+    };
+    assert_eq!(correct(&out), correct(&out2));
+    assert!(out2.contains("/2)"), "{out2}");
+
+    let batch = dir.path().join("batch.json");
+    let (ok, _, err) = eval(&[
+        "detect",
+        "--checkpoint",
+        r,
+        "--images",
+        d,
+        "--predictions",
+        batch.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let batch = eval::predictions::Predictions::read(&batch).unwrap();
+    let mut ids: Vec<&str> = batch.images.iter().map(|i| i.id.as_str()).collect();
+    ids.sort_unstable();
+    let mut names: Vec<&str> = ds.samples().iter().map(|s| s.name.as_str()).collect();
+    names.sort_unstable();
+    assert_eq!(ids, names);
+    // The whole set's predictions score against the dataset.
+    let (ok, out3, err) = eval(&[
+        "score",
+        "--dataset",
+        d,
+        "--predictions",
+        dir.path().join("batch.json").to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out3.contains("/10)"), "{out3}");
 }

@@ -3,16 +3,16 @@
 //! rectangle is a perfect prediction) and from exact geometry (a rectangle shifted along its
 //! opening axis by s has IoU (w − s)/(w + s) with the original).
 
-use cornell_data::{CornellDataset, OpenOptions, cornell_sample_from_env, embedded_dataset_dir};
+use cornell_data::{GraspDataset, OpenOptions, cornell_sample_from_env, embedded_dataset_dir};
 use eval::predictions::{ImagePredictions, PredictedGrasp, Predictions};
 use eval::score::{ImageStatus, Protocol, Scope, ScoreError, protocols_table, score};
 
-fn open(dir: &std::path::Path) -> CornellDataset {
-    CornellDataset::open(dir, &OpenOptions::default()).unwrap()
+fn open(dir: &std::path::Path) -> GraspDataset {
+    GraspDataset::open(dir, &OpenOptions::default()).unwrap()
 }
 
 /// One prediction per image from its first positive, changed by `f`.
-fn from_first_gt(ds: &CornellDataset, f: impl Fn(PredictedGrasp) -> PredictedGrasp) -> Predictions {
+fn from_first_gt(ds: &GraspDataset, f: impl Fn(PredictedGrasp) -> PredictedGrasp) -> Predictions {
     Predictions {
         meta: None,
         images: ds

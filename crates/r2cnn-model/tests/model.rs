@@ -9,7 +9,7 @@ use burn::module::{ModuleVisitor, Param};
 use burn::prelude::*;
 use common::{grasps, pattern_input, small_config};
 use cornell_data::augment::TestTransform;
-use cornell_data::{CornellDataset, ImageId, OpenOptions, cornell_sample_from_env};
+use cornell_data::{GraspDataset, ImageId, OpenOptions, cornell_sample_from_env};
 use grasp_geom::GraspRect;
 use grasp_geom::rng::SplitMix64;
 use r2cnn_model::input::images_to_tensor;
@@ -90,7 +90,7 @@ fn cornell_image() -> (image::RgbImage, Vec<GraspRect>) {
         eprintln!("using the embedded synthetic image instead");
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/cornell-synth")
     });
-    let ds = CornellDataset::open(&dir, &OpenOptions::default()).unwrap();
+    let ds = GraspDataset::open(&dir, &OpenOptions::default()).unwrap();
     let s = ds.get(ImageId(100)).unwrap();
     let out = TestTransform::default()
         .apply(&s.load_image().unwrap(), &s.positives, &s.negatives)

@@ -3,8 +3,8 @@
 //! to the ground truth (Fig. 3 / Fig. 4). Text uses the public-domain 8x8 bitmap font of
 //! `font8x8`, so nothing depends on system fonts.
 
+use cornell_data::GraspDataset;
 use cornell_data::draw::{POSITIVE, RectStyle, draw_grasp, grid};
-use cornell_data::{CornellDataset, ImageId};
 use grasp_geom::GraspRect;
 use image::{Rgb, RgbImage};
 
@@ -139,11 +139,11 @@ impl Default for GalleryOptions {
 /// green jaws), the top-1 prediction (yellow / blue), and a label bar — green for correct,
 /// red for wrong — with the id, Jaccard and angle difference.
 fn tile(
-    dataset: &CornellDataset,
+    dataset: &GraspDataset,
     r: &crate::score::ImageResult,
     opts: &GalleryOptions,
 ) -> anyhow::Result<RgbImage> {
-    let id: ImageId = r.id.parse().map_err(anyhow::Error::msg)?;
+    let id = dataset.find(&r.id)?;
     let sample = dataset.get(id)?;
     let mut img = sample.load_image()?;
     for gt in &sample.positives {
@@ -213,7 +213,7 @@ pub fn write_png(path: &std::path::Path, img: &RgbImage) -> anyhow::Result<()> {
 /// A contact sheet: a title line, then up to `max_per_class` correct tiles, then up to
 /// `max_per_class` wrong ones.
 pub fn gallery(
-    dataset: &CornellDataset,
+    dataset: &GraspDataset,
     report: &ScoreReport,
     opts: &GalleryOptions,
 ) -> anyhow::Result<RgbImage> {

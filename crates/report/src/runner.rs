@@ -120,7 +120,7 @@ pub fn evaluate(
         let sample = dataset.get(*id)?;
         let image = sample
             .load_image()
-            .with_context(|| format!("loading {id}"))?;
+            .with_context(|| format!("loading {}", sample.name))?;
         // The raw depth when the network reads depth (an rgb network opens no depth file).
         let depth = sample.depth_for(detector.input())?;
         if k == 0 {
@@ -132,7 +132,7 @@ pub fn evaluate(
         let grasps = detector.detect_with_depth(&image, depth.as_ref())?;
         times.push(t.elapsed().as_secs_f64());
         images.push(ImagePredictions {
-            id: id.to_string(),
+            id: sample.name.clone(),
             grasps: grasps
                 .iter()
                 .map(|g| PredictedGrasp::from_rect(&g.rect, g.score))

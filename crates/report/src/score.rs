@@ -8,7 +8,7 @@
 use std::collections::HashMap;
 use std::fmt;
 
-use cornell_data::{CornellDataset, ImageId};
+use cornell_data::{GraspDataset, ImageId};
 use grasp_geom::{GraspRect, RectangleMetric, ThresholdMode, raster_iou, rotated_iou};
 use serde::Serialize;
 
@@ -247,7 +247,7 @@ impl Scope {
     /// The test images of fold `fold` (1 to 5) of `dataset`'s five folds of `kind`, drawn
     /// with `seed` as training draws them.
     pub fn fold(
-        dataset: &CornellDataset,
+        dataset: &GraspDataset,
         kind: cornell_data::split::SplitKind,
         fold: usize,
         seed: u64,
@@ -271,7 +271,7 @@ impl Scope {
 /// Scores the top-1 grasp of every image in `scope` under `protocol`. `path` names the
 /// predictions file in errors.
 pub fn score(
-    dataset: &CornellDataset,
+    dataset: &GraspDataset,
     scope: &Scope,
     predictions: &Predictions,
     path: &str,
@@ -288,10 +288,7 @@ pub fn score(
             id: img.id.clone(),
             dataset: dataset.root().display().to_string(),
         };
-        let id: ImageId = img.id.parse().map_err(|_| unknown())?;
-        if dataset.get(id).is_err() {
-            return Err(unknown());
-        }
+        let id = dataset.find(&img.id).map_err(|_| unknown())?;
         by_id.insert(id, &img.grasps);
     }
     if let Scope::Images(name, scoped) = scope
@@ -299,7 +296,9 @@ pub fn score(
     {
         return Err(ScoreError::OutOfScope {
             path: path.to_string(),
-            id: outside.to_string(),
+            id: dataset
+                .get(*outside)
+                .map_or_else(|_| outside.to_string(), |s| s.name.clone()),
             scope: name.clone(),
         });
     }
@@ -318,7 +317,7 @@ pub fn score(
     for id in ids {
         let sample = dataset.get(id).expect("scope ids come from the dataset");
         let mut r = ImageResult {
-            id: id.to_string(),
+            id: sample.name.clone(),
             correct: false,
             status: ImageStatus::Scored,
             best_jaccard: None,

@@ -44,7 +44,7 @@ use burn::optim::{GradientsParams, ModuleOptimizer, SgdConfig};
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use cornell_data::augment::TestTransform;
-use cornell_data::{CornellDataset, ImageId, OpenOptions, embedded_dataset_dir};
+use cornell_data::{GraspDataset, ImageId, OpenOptions, embedded_dataset_dir};
 use grasp_geom::GraspRect;
 use grasp_geom::rng::SplitMix64;
 use r2cnn_model::backend::DeviceSpec;
@@ -246,7 +246,7 @@ fn main() {
     ensure_threads(args.threads);
 
     let dir = args.data.clone().unwrap_or_else(embedded_dataset_dir);
-    let ds = CornellDataset::open(&dir, &OpenOptions::default()).expect("dataset");
+    let ds = GraspDataset::open(&dir, &OpenOptions::default()).expect("dataset");
     let transform = TestTransform {
         out_size: args.size,
         ..TestTransform::default()

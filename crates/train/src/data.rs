@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use anyhow::{Context, Result};
 use cornell_data::augment::{AugmentKey, Augmented, TrainAugment};
 use cornell_data::depth::{InputKind, prepare_depth};
-use cornell_data::{CornellDataset, DepthImage, GraspSample, ImageId};
+use cornell_data::{DepthImage, GraspDataset, GraspSample, ImageId};
 use detector::config::TrainConfig;
 use detector::fold::Fold;
 use image::RgbImage;
@@ -16,7 +16,7 @@ use image::RgbImage;
 /// One fold: which images train and test, and how training images are augmented.
 pub struct FoldData {
     /// The opened dataset.
-    pub dataset: CornellDataset,
+    pub dataset: GraspDataset,
     /// Training images.
     pub train: Vec<ImageId>,
     /// Test images.
@@ -104,7 +104,7 @@ fn cached_depth<'a>(
             .insert(
                 sample
                     .depth_for(input)
-                    .with_context(|| format!("loading the depth of {}", sample.id))?,
+                    .with_context(|| format!("loading the depth of {}", sample.name))?,
             )
             .as_ref(),
     })
@@ -121,7 +121,7 @@ fn cached_image<'a>(
         std::collections::hash_map::Entry::Vacant(e) => e.insert(
             sample
                 .load_image()
-                .with_context(|| format!("loading {}", sample.id))?,
+                .with_context(|| format!("loading {}", sample.name))?,
         ),
     })
 }
