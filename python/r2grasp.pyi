@@ -45,9 +45,15 @@ class Detector:
     ) -> list[Grasp]:
         """Grasps of one RGB image (uint8, shape (H, W, 3), any strides), best first; ``top``
         of them (``None``: all after inclined NMS). The interpreter lock is released while
-        the network runs. ``depth`` is refused by RGB models (all models today)."""
-    def detect_file(self, path: _Path, top: Optional[int] = 1) -> list[Grasp]:
-        """``detect`` on a PNG or JPEG file."""
+        the network runs. ``depth``: the image's depth in metres, float32 or float64 of
+        shape (H, W) (NaN or 0: no reading), needed by a model whose ``input`` is ``"rgd"``,
+        ``"rgbd"`` or ``"depth"`` and refused by an ``"rgb"`` one."""
+    def detect_file(
+        self, path: _Path, depth: Optional[_Path] = None, top: Optional[int] = 1
+    ) -> list[Grasp]:
+        """``detect`` on a PNG or JPEG file; a depth model reads ``depth`` (a float32 TIFF in
+        metres), by default the file beside the image (Cornell's ``pcdNNNNd.tiff``,
+        Jacquard's ``N_ID_perfect_depth.tiff``)."""
     def score(
         self,
         dataset: Optional[_Path] = None,
@@ -57,12 +63,15 @@ class Detector:
         angle_deg: float = 30.0,
         iou: float = 0.25,
     ) -> dict[str, Any]:
-        """The network on a Cornell dataset's fold test images (default: its own fold and
+        """The network on a Cornell or Jacquard dataset's fold test images (default: its own fold and
         dataset) or on all images, scored with the rectangle metric: ``accuracy``,
         ``correct``, ``total``, ``images`` (per image), ``protocol``, ``scope``, …"""
     def export(self, path: _Path) -> int:
         """The weights as safetensors with the PyTorch peer's key names (``eval export``);
         returns the number of tensors."""
+    @property
+    def input(self) -> str:
+        """What the network reads (``data.input``): ``"rgb"``, ``"rgd"``, ``"rgbd"`` or ``"depth"``."""
     @property
     def backend(self) -> str: ...
     @property
@@ -77,6 +86,10 @@ class Detector:
 
 def read_image(path: _Path) -> npt.NDArray[np.uint8]:
     """A PNG or JPEG file as uint8 (H, W, 3), decoded as the command-line tools decode it."""
+
+def read_depth(path: _Path) -> npt.NDArray[np.float32]:
+    """A float32 TIFF depth image (metres; Cornell's ``pcdNNNNd.tiff``, Jacquard's
+    ``N_ID_perfect_depth.tiff``) as float32 (H, W), read as the command-line tools read it."""
 
 def score(
     predictions: _Path,

@@ -6,6 +6,7 @@
 //! import numpy as np, r2grasp
 //! det = r2grasp.Detector("runs/my-run")          # a run directory or a .ckpt file
 //! grasps = det.detect(rgb, top=5)                # rgb: uint8 array of shape (H, W, 3)
+//! # a model of data.input rgd / rgbd / depth also takes depth=, float32 (H, W) in metres
 //! # [{"x": 312.4, "y": 240.1, "w": 58.2, "h": 21.0, "angle_deg": 31.5, "score": 0.97}, ...]
 //! report = det.score(dataset="/data/cornell", split="object", fold=3)
 //! ```
@@ -23,7 +24,7 @@ use eval::predictions::{PredictedGrasp, Predictions};
 use eval::runner::{EvalImages, evaluate};
 use eval::score::{Protocol, Scope, score};
 use image::RgbImage;
-use numpy::{PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
+use numpy::{PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyException, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -97,6 +98,38 @@ fn rgb_image(obj: &Bound<'_, PyAny>) -> PyResult<RgbImage> {
         .ok_or_else(|| PyValueError::new_err("rgb: the array's size does not match its shape"))
 }
 
+/// A depth image (metres) from a numpy array of shape (H, W), float32 or float64 (any
+/// strides; float64 is rounded to float32, what the depth files hold). NaN and 0 are holes.
+fn depth_image(obj: &Bound<'_, PyAny>) -> PyResult<cornell_data::DepthImage> {
+    let (data, h, w): (Vec<f32>, usize, usize) = if let Ok(arr) =
+        obj.extract::<PyReadonlyArray2<'_, f32>>()
+    {
+        let (h, w) = (arr.shape()[0], arr.shape()[1]);
+        (arr.as_array().iter().copied().collect(), h, w)
+    } else if let Ok(arr) = obj.extract::<PyReadonlyArray2<'_, f64>>() {
+        let (h, w) = (arr.shape()[0], arr.shape()[1]);
+        (arr.as_array().iter().map(|&v| v as f32).collect(), h, w)
+    } else {
+        let what = match (obj.getattr("dtype"), obj.getattr("shape")) {
+            (Ok(d), Ok(s)) => format!("an array of dtype {d} and shape {s}"),
+            _ => format!("a {}", obj.get_type().name()?),
+        };
+        return Err(PyTypeError::new_err(format!(
+            "depth must be a numpy float32 or float64 array of shape (H, W) in metres, got {what}"
+        )));
+    };
+    let (Ok(width), Ok(height)) = (u32::try_from(w), u32::try_from(h)) else {
+        return Err(PyValueError::new_err(format!(
+            "depth is too large: ({h}, {w})"
+        )));
+    };
+    Ok(cornell_data::DepthImage {
+        width,
+        height,
+        data,
+    })
+}
+
 /// A trained grasp detector: the network of an r2grasp checkpoint with its test transform.
 ///
 /// `Detector(path, device=None, last=False)`: `path` is a run directory (its best.ckpt, else
@@ -132,8 +165,10 @@ impl PyDetector {
     }
 
     /// `detect(rgb, depth=None, top=1)`: grasps of one image, best first, as dicts with
-    /// `x, y, w, h, angle_deg, score` in the image's pixels. `rgb`: uint8 (H, W, 3). `top`:
-    /// how many to return (1: the single-grasp answer; `None`: all after inclined NMS).
+    /// `x, y, w, h, angle_deg, score` in the image's pixels. `rgb`: uint8 (H, W, 3). `depth`:
+    /// the image's depth in metres, float32 or float64 (H, W) (NaN or 0 = no reading), which a
+    /// model of `input` rgd, rgbd or depth needs and an rgb model refuses. `top`: how many to
+    /// return (1: the single-grasp answer; `None`: all after inclined NMS).
     #[pyo3(signature = (rgb, depth = None, top = Some(1)))]
     fn detect<'py>(
         &self,
@@ -142,10 +177,21 @@ impl PyDetector {
         depth: Option<&Bound<'py, PyAny>>,
         top: Option<usize>,
     ) -> PyResult<Bound<'py, PyList>> {
-        if depth.is_some_and(|d| !d.is_none()) {
-            return Err(R2graspError::new_err(
-                "this model takes RGB input (data.input = rgb): pass no depth",
-            ));
+        let input = self.get().input();
+        let depth = depth.filter(|d| !d.is_none());
+        match (input.uses_depth(), depth.is_some()) {
+            (false, true) => {
+                return Err(R2graspError::new_err(format!(
+                    "this model takes RGB input (data.input = {input}): pass no depth"
+                )));
+            }
+            (true, false) => {
+                return Err(R2graspError::new_err(format!(
+                    "this model reads data.input = \"{input}\": pass the image's depth too \
+                     (depth=, a float32 (H, W) array in metres)"
+                )));
+            }
+            _ => {}
         }
         if top == Some(0) {
             return Err(PyValueError::new_err(
@@ -153,7 +199,21 @@ impl PyDetector {
             ));
         }
         let image = rgb_image(rgb)?;
-        let grasps = py.detach(|| self.get().detect(&image)).map_err(to_py)?;
+        let depth = depth.map(depth_image).transpose()?;
+        if let Some(d) = &depth
+            && (d.width, d.height) != image.dimensions()
+        {
+            return Err(PyValueError::new_err(format!(
+                "depth has shape ({}, {}), rgb ({}, {}, 3): pass the image's own depth",
+                d.height,
+                d.width,
+                image.height(),
+                image.width()
+            )));
+        }
+        let grasps = py
+            .detach(|| self.get().detect_with_depth(&image, depth.as_ref()))
+            .map_err(to_py)?;
         let list = PyList::empty(py);
         for g in grasps.iter().take(top.unwrap_or(usize::MAX)) {
             list.append(grasp_dict(
@@ -164,16 +224,39 @@ impl PyDetector {
         Ok(list)
     }
 
-    /// `detect_file(path, top=1)`: as `detect` on a PNG or JPEG file.
-    #[pyo3(signature = (path, top = Some(1)))]
+    /// `detect_file(path, depth=None, top=1)`: as `detect` on a PNG or JPEG file. A model that
+    /// reads depth takes it from `depth` (a float32 TIFF in metres), by default the dataset's
+    /// file beside the image (Cornell's `pcdNNNNd.tiff`, Jacquard's `N_ID_perfect_depth.tiff`).
+    #[pyo3(signature = (path, depth = None, top = Some(1)))]
     fn detect_file<'py>(
         &self,
         py: Python<'py>,
         path: PathBuf,
+        depth: Option<PathBuf>,
         top: Option<usize>,
     ) -> PyResult<Bound<'py, PyList>> {
+        let input = self.get().input();
+        if !input.uses_depth() && depth.is_some() {
+            return Err(R2graspError::new_err(format!(
+                "this model takes RGB input (data.input = {input}): pass no depth"
+            )));
+        }
+        let depth_array = if input.uses_depth() {
+            let file = match depth {
+                Some(f) => f,
+                None => eval::batch::depth_beside(&path).map_err(to_py)?,
+            };
+            Some(read_depth(py, file)?)
+        } else {
+            None
+        };
         let arr = read_image(py, path)?;
-        self.detect(py, arr.as_any(), None, top)
+        self.detect(
+            py,
+            arr.as_any(),
+            depth_array.as_ref().map(|a| a.as_any()),
+            top,
+        )
     }
 
     /// `score(dataset=None, split=None, fold=None, all=False, angle_deg=30.0, iou=0.25)`:
@@ -228,6 +311,12 @@ impl PyDetector {
     fn export(&self, py: Python<'_>, path: PathBuf) -> PyResult<usize> {
         py.detach(|| detector::export::export_safetensors(&self.get(), &path))
             .map_err(to_py)
+    }
+
+    /// What the network reads (`data.input`): `"rgb"`, `"rgd"`, `"rgbd"` or `"depth"`.
+    #[getter]
+    fn input(&self) -> String {
+        self.get().input().to_string()
     }
 
     /// The backend the network runs on (`"flex"`, …).
@@ -339,6 +428,17 @@ fn read_image(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, numpy::PyArra
     numpy::PyArray1::from_vec(py, image.into_raw()).reshape([h as usize, w as usize, 3])
 }
 
+/// `read_depth(path)`: a float32 TIFF depth image (metres; Cornell's `pcdNNNNd.tiff`,
+/// Jacquard's `N_ID_perfect_depth.tiff`) as a float32 array of shape (H, W), as the
+/// command-line tools read it.
+#[pyfunction]
+fn read_depth(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, numpy::PyArray2<f32>>> {
+    let d = py
+        .detach(|| cornell_data::load_depth(&path))
+        .map_err(|e| to_py(e.into()))?;
+    numpy::PyArray1::from_vec(py, d.data).reshape([d.height as usize, d.width as usize])
+}
+
 /// r2grasp: grasp detection with R2CNN, models trained by the r2grasp command-line tools.
 #[pymodule]
 fn r2grasp(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -347,6 +447,7 @@ fn r2grasp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyDetector>()?;
     m.add_function(wrap_pyfunction!(score_predictions, m)?)?;
     m.add_function(wrap_pyfunction!(read_image, m)?)?;
+    m.add_function(wrap_pyfunction!(read_depth, m)?)?;
     // `r2grasp.score(...)` as the issue and README name it.
     m.add("score", m.getattr("score_predictions")?)?;
     Ok(())

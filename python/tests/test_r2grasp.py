@@ -142,6 +142,44 @@ def test_errors_are_exceptions_with_the_cli_messages(det, tmp_path):
         r2grasp.read_image(tmp_path / "no-such.png")
 
 
+DEPTH = ROOT / "data" / "cornell-synth" / "01" / "pcd0100d.tiff"
+
+
+@pytest.fixture(scope="session")
+def rgbd_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rgbd") / "run"
+    run("train", "--config", "configs/ci-smoke.toml", "--set", "run.max_steps=1", "--set", "data.input=rgbd", "--out", out)
+    return out
+
+
+def test_a_depth_model_takes_depth_arrays_and_files(rgbd_run, det):
+    d = r2grasp.Detector(str(rgbd_run))
+    assert (d.input, det.input) == ("rgbd", "rgb")
+    rgb = r2grasp.read_image(IMAGE)
+    depth = r2grasp.read_depth(DEPTH)
+    assert depth.shape == (480, 640) and depth.dtype == np.float32
+    # The embedded depth: the table 0.68-0.74 m away, holes 0.
+    assert depth.max() <= 0.74 and (depth == 0).any()
+    ours = d.detect(rgb, depth=depth, top=3)
+    # eval detect finds pcd0100d.tiff beside the image.
+    assert_same_grasps(ours, cli_detect(rgbd_run, IMAGE, 3)["grasps"])
+    assert d.detect_file(IMAGE, top=3) == ours
+    assert d.detect_file(IMAGE, depth=DEPTH, top=3) == ours
+    # float64 and strided arrays: the same values, the same answer.
+    assert d.detect(rgb, depth=depth.astype(np.float64), top=3) == ours
+    assert d.detect(rgb, depth=np.asfortranarray(depth), top=3) == ours
+    with pytest.raises(r2grasp.R2graspError, match=r'reads data.input = "rgbd": pass the image.s depth'):
+        d.detect(rgb)
+    with pytest.raises(ValueError, match=r"depth has shape \(240, 640\), rgb \(480, 640, 3\)"):
+        d.detect(rgb, depth=depth[:240])
+    with pytest.raises(TypeError, match=r"float32 or float64 array of shape \(H, W\)"):
+        d.detect(rgb, depth=depth.astype(np.int32))
+    with pytest.raises(r2grasp.R2graspError, match="takes RGB input"):
+        det.detect_file(IMAGE, depth=DEPTH)
+    with pytest.raises(r2grasp.R2graspError, match="no-such.tiff"):
+        r2grasp.read_depth(ROOT / "no-such.tiff")
+
+
 def test_score_matches_eval_run(det, run_dir, tmp_path):
     out = tmp_path / "eval"
     run("eval", "run", "--checkpoint", run_dir, "--out", out)

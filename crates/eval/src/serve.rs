@@ -2,8 +2,10 @@
 //! script that sends camera frames.
 //!
 //! - `POST /detect[?top=N]`: the body is a PNG or JPEG image (any content type but
-//!   `multipart/form-data`), or a multipart form with an `image` part and an optional `depth`
-//!   part. Answers `{"grasps": [{"x", "y", "w", "h", "angle_deg", "score"}, …], "detections",
+//!   `multipart/form-data`), or a multipart form with an `image` part and a `depth` part (a
+//!   float32 TIFF in metres, the image's size: Cornell's `pcdNNNNd.tiff`, Jacquard's
+//!   `N_ID_perfect_depth.tiff`), which a model of `data.input` rgd, rgbd or depth needs and an
+//!   rgb model refuses. Answers `{"grasps": [{"x", "y", "w", "h", "angle_deg", "score"}, …], "detections",
 //!   "width", "height", "inference_ms"}` in the image's pixels, best first (the predictions
 //!   file's convention, see [`crate::predictions`]).
 //! - `GET /health`: `{"status": "ok", "backend", "checkpoint", "epoch", "global_step",
@@ -14,7 +16,8 @@
 //! `queue` more wait; a request beyond that gets 503 at once, with `Retry-After`. A body over
 //! `max_body_bytes` gets 413, a request not answered within `timeout` 504 (the detection it
 //! started still finishes and keeps its slot, so the bound holds). Bad input (not PNG/JPEG,
-//! undecodable, too small for the crop, a bad `top`, depth for an RGB model) gets 4xx with
+//! undecodable, too small for the crop, a bad `top`, depth for an RGB model or none for a depth
+//! model, a depth part of another size or not a float32 TIFF) gets 4xx with
 //! `{"error": message}`; nothing a client sends stops the service. SIGINT or SIGTERM stop it
 //! after the requests in progress.
 
@@ -180,7 +183,7 @@ async fn health(State(s): State<AppState>) -> impl IntoResponse {
         "checkpoint": d.source().map(|p| p.display().to_string()),
         "epoch": d.progress().map(|p| p.epoch),
         "global_step": d.progress().map(|p| p.global_step),
-        "input": "rgb",
+        "input": d.input().to_string(),
         "inclined_nms": d.inclined_nms(),
         "limits": {
             "concurrency": s.opts.concurrency,
@@ -295,10 +298,20 @@ async fn detect(
     let timeout = s.opts.timeout;
     let work = async {
         let upload = read_upload(req, &s).await?;
-        if upload.depth.is_some() {
-            return Err(bad(
-                "this model takes RGB input (data.input = rgb): send no depth part",
-            ));
+        let input = s.detector.input();
+        match (input.uses_depth(), upload.depth.is_some()) {
+            (false, true) => {
+                return Err(bad(format!(
+                    "this model takes RGB input (data.input = {input}): send no depth part"
+                )));
+            }
+            (true, false) => {
+                return Err(bad(format!(
+                    "this model reads data.input = \"{input}\": send a multipart form with an \
+                     `image` part and a `depth` part (a float32 TIFF in metres, the image's size)"
+                )));
+            }
+            _ => {}
         }
         let worker = s
             .admission
@@ -313,10 +326,29 @@ async fn detect(
         let job = tokio::task::spawn_blocking(move || {
             let _held = (slot, worker);
             let img = decode(&upload.image)?;
+            let depth = upload
+                .depth
+                .as_deref()
+                .map(|bytes| {
+                    cornell_data::depth_from_tiff_bytes(bytes)
+                        .map_err(|e| bad(format!("the depth part is not a float32 TIFF: {e}")))
+                })
+                .transpose()?;
+            if let Some(d) = &depth
+                && (d.width, d.height) != img.dimensions()
+            {
+                return Err(bad(format!(
+                    "the depth part is {}x{}, the image {}x{}: send the image's own depth",
+                    d.width,
+                    d.height,
+                    img.width(),
+                    img.height()
+                )));
+            }
             let t = Instant::now();
             let grasps = shared
                 .detector
-                .detect(&img)
+                .detect_with_depth(&img, depth.as_ref())
                 .map_err(|e| ApiError(StatusCode::UNPROCESSABLE_ENTITY, format!("{e:#}")))?;
             Ok::<_, ApiError>((img.dimensions(), grasps, t.elapsed()))
         });

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use common::{eval, root, tiny_run};
+use common::{eval, root, tiny_run, tiny_run_with};
 use serde_json::Value;
 
 /// A running `eval serve`, killed when dropped.
@@ -267,6 +267,78 @@ fn detect_health_and_bad_input_over_loopback() {
     assert_eq!((status, &v["grasps"]), (200, &want["grasps"]));
     let (_, health) = answer(a.get(server.url("/health")).call());
     assert_eq!(health["served"], 5, "{health}");
+}
+
+/// An RGB-D model over HTTP: the image and its depth TIFF as a multipart form give the grasps
+/// `eval detect` gives with the depth beside the image; a missing depth, a depth of another
+/// size or a depth part that is not a float32 TIFF get 400 naming what to send.
+#[test]
+fn a_depth_model_takes_the_depth_as_a_form_part() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = tiny_run_with(dir.path(), &["data.input=rgbd"]);
+    let image = root().join("data/cornell-synth/01/pcd0100r.png");
+    let png = std::fs::read(&image).unwrap();
+    let tiff = std::fs::read(root().join("data/cornell-synth/01/pcd0100d.tiff")).unwrap();
+    let (ok, out, err) = eval(&[
+        "detect",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--image",
+        image.to_str().unwrap(),
+        "--top",
+        "3",
+    ]);
+    assert!(ok, "{err}");
+    let want: Value = serde_json::from_str(&out).unwrap();
+
+    let mut server = Server::start(&run, &[]);
+    let a = agent();
+    let (_, health) = answer(a.get(server.url("/health")).call());
+    assert_eq!(health["input"], "rgbd", "{health}");
+    let (ct, body) = multipart(&[("image", &png), ("depth", &tiff)]);
+    let (status, v) = post(&a, &server.url("/detect?top=3"), &ct, &body);
+    assert_eq!((status, &v["grasps"]), (200, &want["grasps"]), "{v}");
+
+    let (status, v) = post(&a, &server.url("/detect"), "image/png", &png);
+    assert_eq!(status, 400);
+    assert!(
+        error_of(&v).contains("reads data.input = \"rgbd\"")
+            && error_of(&v).contains("`depth` part"),
+        "{v}"
+    );
+    let (ct, body) = multipart(&[("image", &png), ("depth", &png)]);
+    let (status, v) = post(&a, &server.url("/detect"), &ct, &body);
+    assert_eq!(status, 400);
+    assert!(
+        error_of(&v).contains("the depth part is not a float32 TIFF"),
+        "{v}"
+    );
+    // A depth image of another size: a 400x400 Jacquard-format perfect depth.
+    let jq = dir.path().join("jq");
+    cornell_data::synth::write_jacquard_dataset(
+        &cornell_data::synth::SynthConfig {
+            images: 1,
+            seed: 0,
+            poses_per_object: 1,
+        },
+        400,
+        &jq,
+    )
+    .unwrap();
+    let object = cornell_data::synth::jacquard_object_id(0, 0);
+    let other = std::fs::read(
+        jq.join(&object)
+            .join(format!("0_{object}_perfect_depth.tiff")),
+    )
+    .unwrap();
+    let (ct, body) = multipart(&[("image", &png), ("depth", &other)]);
+    let (status, v) = post(&a, &server.url("/detect"), &ct, &body);
+    assert_eq!(status, 400);
+    assert!(
+        error_of(&v).contains("the depth part is 400x400, the image 640x480"),
+        "{v}"
+    );
+    assert!(server.alive());
 }
 
 #[test]

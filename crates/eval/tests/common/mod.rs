@@ -24,7 +24,12 @@ pub fn eval(args: &[&str]) -> (bool, String, String) {
 
 /// A one-step run of the CI smoke network (object-wise fold 2).
 pub fn tiny_run(dir: &Path) -> PathBuf {
-    let cfg = detector::config::TrainConfig::default()
+    tiny_run_with(dir, &[])
+}
+
+/// [`tiny_run`] with `key=value` overlays on top, into `dir/run`.
+pub fn tiny_run_with(dir: &Path, sets: &[&str]) -> PathBuf {
+    let mut cfg = detector::config::TrainConfig::default()
         .overlay_file(&root().join("configs/ci-smoke.toml"))
         .unwrap()
         .set("run.max_steps=1")
@@ -33,6 +38,9 @@ pub fn tiny_run(dir: &Path) -> PathBuf {
         .unwrap()
         .set("data.fold=2")
         .unwrap();
+    for s in sets {
+        cfg = cfg.set(s).unwrap();
+    }
     let out = dir.join("run");
     train::run::run(
         &cfg,
