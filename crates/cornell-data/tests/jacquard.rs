@@ -292,3 +292,69 @@ fn malformed_jacquard_sets_name_the_file() {
         "{e}"
     );
 }
+
+/// Jacquard's 1024x1024 images through the paper's augmentation with the sizes of
+/// `configs/jacquard.toml` (crop 1024, pad and shift 160, 512 px out): the colour, the depth
+/// and the labels move together, and the object's labels stay inside the network input.
+#[test]
+fn full_size_scenes_go_through_the_augmentation_with_jacquard_sizes() {
+    use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
+    let cfg = SynthConfig {
+        images: 2,
+        seed: 9,
+        poses_per_object: 1,
+    };
+    let aug = TrainAugment {
+        crop: 1024,
+        pad: 160,
+        max_shift: 160,
+        out_size: 512,
+        ..TrainAugment::default()
+    };
+    let test = TestTransform {
+        crop: 1024,
+        out_size: 512,
+        ..TestTransform::default()
+    };
+    for index in 0..2 {
+        let scene = render_scene_on(&cfg, index, &Canvas::jacquard(1024));
+        assert_eq!(scene.image.dimensions(), (1024, 1024));
+        let depth =
+            cornell_data::depth::prepare_depth(&scene.perfect_depth, Path::new("d")).unwrap();
+        let t = test
+            .transform()
+            .apply_with_depth(&scene.image, Some(&depth), &scene.positives, &[])
+            .unwrap();
+        assert_eq!(t.image.dimensions(), (512, 512));
+        // The test transform of the whole image is a plain halving.
+        for (a, b) in scene.positives.iter().zip(&t.positives) {
+            assert!((a.cx / 2.0 - b.cx).abs() < 1e-9 && (a.w / 2.0 - b.w).abs() < 1e-9);
+        }
+        for copy in 0..3 {
+            let key = AugmentKey {
+                seed: 1,
+                epoch: 0,
+                image: cornell_data::ImageId(index as u32),
+                copy,
+            };
+            let a = aug
+                .apply_with_depth(key, &scene.image, Some(&depth), &scene.positives, &[])
+                .unwrap();
+            assert_eq!(a.image.dimensions(), (512, 512));
+            let d = a.depth.as_ref().unwrap();
+            assert_eq!((d.width, d.height), (512, 512));
+            assert_eq!(a.positives.len() + a.dropped, scene.positives.len());
+            assert!(a.positives.len() * 2 > scene.positives.len());
+            for r in &a.positives {
+                assert!(
+                    (0.0..512.0).contains(&r.cx) && (0.0..512.0).contains(&r.cy),
+                    "{r:?}"
+                );
+                // Each grasp centre lies on the object: in the standardised depth the small,
+                // near object is far below the table (about +0.2) and the padding (0).
+                let z = d.data[(r.cy as usize) * 512 + r.cx as usize];
+                assert!(z < -1.0, "{r:?}: z = {z}");
+            }
+        }
+    }
+}

@@ -85,3 +85,39 @@ fn configs_readme_lists_every_key_with_its_default() {
             .unwrap_or_else(|e| panic!("{e}"));
     }
 }
+
+/// Every file in `configs/` is a valid strict overlay (and passes validation), and
+/// `configs/README.md`'s file table names each of them.
+#[test]
+fn every_config_file_loads_and_is_listed() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let readme = std::fs::read_to_string(dir.join("README.md")).unwrap();
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".toml"))
+        .collect();
+    names.sort();
+    assert!(names.len() >= 8, "{names:?}");
+    for name in &names {
+        let cfg = TrainConfig::default()
+            .overlay_file(&dir.join(name))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        cfg.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+        let listed = readme.contains(&format!("`{name}`"))
+            || (name.starts_with("table1-") && readme.contains("`table1-a8-nms-off.toml` …"));
+        assert!(listed, "configs/README.md does not list {name}");
+    }
+    let jacquard = TrainConfig::default()
+        .overlay_file(&dir.join("jacquard.toml"))
+        .unwrap();
+    assert_eq!(
+        (
+            jacquard.data.format,
+            jacquard.data.crop,
+            jacquard.data.pad,
+            jacquard.data.max_shift
+        ),
+        (cornell_data::DatasetFormat::Jacquard, 1024, 160, 160)
+    );
+}
