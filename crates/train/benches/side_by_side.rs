@@ -115,8 +115,9 @@ fn parse_args() -> Result<Args, String> {
             }
             "--device" => a.device = value()?.parse()?,
             "--save-weights" => a.save_weights = Some(PathBuf::from(value()?)),
-            // `cargo bench` passes `--bench` to harness-less benches.
-            "--bench" => {}
+            // `cargo bench` passes `--bench` to harness-less benches; `train` passes its
+            // own selector on.
+            "--bench" | FLAG => {}
             "-h" | "--help" => {
                 println!("{USAGE}");
                 std::process::exit(0);
@@ -228,7 +229,11 @@ fn sync(device: &Device) {
     }
 }
 
-fn main() {
+/// The first argument that makes the `train` binary run this bench (`train --side-by-side
+/// ARGS`): the GPU check carries one binary for both.
+pub const FLAG: &str = "--side-by-side";
+
+pub fn main() {
     let args = parse_args().unwrap_or_else(|e| {
         eprintln!("{e}\n{USAGE}");
         std::process::exit(2);

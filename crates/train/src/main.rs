@@ -12,6 +12,13 @@ use train::config_args::ConfigArgs;
 use train::run::{RunOptions, run};
 use train::run_dir::Start;
 
+/// The side-by-side bench (`benches/side_by_side.rs`), also compiled into this binary so
+/// that the GPU machine, which has no Rust toolchain, gets one binary for both
+/// (`scripts/gpu-pack`: two would not fit the 64 MiB it carries). `train --side-by-side ARGS`
+/// is exactly `cargo bench -p train --bench side_by_side -- ARGS`; the flag is not in --help.
+#[path = "../benches/side_by_side.rs"]
+mod side_by_side;
+
 #[derive(Parser, Debug)]
 #[command(
     name = "train",
@@ -89,6 +96,10 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
 }
 
 fn main() -> ExitCode {
+    if std::env::args().nth(1).as_deref() == Some(side_by_side::FLAG) {
+        side_by_side::main();
+        return ExitCode::SUCCESS;
+    }
     let cli = Cli::parse();
     let result = resolve(&cli).and_then(|cfg| {
         let out = cli.out.clone().unwrap_or_else(|| {
