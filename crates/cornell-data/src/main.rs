@@ -380,6 +380,8 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    // `cornell-data inspect | head`: end quietly when the reader goes away.
+    sigpipe::reset();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

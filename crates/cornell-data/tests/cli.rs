@@ -238,3 +238,24 @@ fn jacquard_synth_inspect_and_show() {
         "{err}"
     );
 }
+
+/// `cornell-data inspect | head -0`: a reader that is gone ends the tool by SIGPIPE, quietly,
+/// as any Unix tool, not with a panic ("failed printing to stdout: Broken pipe"). The pipe's
+/// read end is closed before the tool starts, so its first write fails every time.
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = cli()
+        .args(["inspect"])
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.signal(), Some(13), "{:?} {stderr}", out.status);
+}

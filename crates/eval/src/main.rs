@@ -345,7 +345,14 @@ fn print_report(report: &ScoreReport) {
 }
 
 fn main() -> ExitCode {
-    match dispatch(Cli::parse().command) {
+    let cli = Cli::parse();
+    // `eval score ... | head`: end quietly when the reader goes away, as any Unix tool does.
+    // Not for the service, which must outlive whoever reads its log (its sockets never
+    // raise SIGPIPE: std sends with MSG_NOSIGNAL).
+    if !matches!(cli.command, Command::Serve(_)) {
+        sigpipe::reset();
+    }
+    match dispatch(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             // `{:#}`: the error and its causes, joined by ": ".

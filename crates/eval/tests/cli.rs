@@ -560,3 +560,30 @@ fn jacquard_data_trains_runs_and_scores_end_to_end() {
     assert!(ok, "{err}");
     assert!(out3.contains("/10)"), "{out3}");
 }
+
+/// `eval score ... | head -0`: SIGPIPE ends it quietly (no "failed printing to stdout"
+/// panic); the pipe's read end is closed before it starts.
+#[cfg(unix)]
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let dir = tempfile::tempdir().unwrap();
+    let preds = dir.path().join("p.json");
+    std::fs::write(
+        &preds,
+        r#"{"images": [{"id": "pcd0100", "grasps": [{"x": 320.5, "y": 240.0, "w": 60.0, "h": 20.0, "angle_deg": 35.0, "score": 0.97}]}]}"#,
+    )
+    .unwrap();
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_eval"))
+        .args(["score", "--predictions", preds.to_str().unwrap()])
+        .current_dir(root())
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.signal(), Some(13), "{:?} {stderr}", out.status);
+}

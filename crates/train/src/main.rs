@@ -96,6 +96,8 @@ fn resolve(cli: &Cli) -> Result<TrainConfig> {
 }
 
 fn main() -> ExitCode {
+    // `train ... | head`: end quietly when the reader goes away.
+    sigpipe::reset();
     if std::env::args().nth(1).as_deref() == Some(side_by_side::FLAG) {
         side_by_side::main();
         return ExitCode::SUCCESS;

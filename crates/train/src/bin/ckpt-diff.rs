@@ -36,6 +36,7 @@ fn run(a: &Path, b: &Path) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    sigpipe::reset();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [a, b] = args.as_slice() else {
         eprintln!("usage: ckpt-diff A.ckpt B.ckpt");
