@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{eval, root, tiny_run};
+use common::{correct_count, eval, root, tiny_run, tiny_run_with};
 
 #[test]
 fn score_prints_accuracy_and_the_protocols_table() {
@@ -104,11 +104,7 @@ fn run_detect_gallery_and_plot_on_a_trained_run() {
     assert!(ok, "{err}");
     // Same correct count; the fold has 8 test images and the run predicted 2 of them
     // (ci-smoke's max_test_images), so 6 count as missing.
-    let correct = |s: &str| {
-        let l = s.lines().find(|l| l.starts_with("accuracy:")).unwrap();
-        l[l.find('(').unwrap() + 1..l.find('/').unwrap()].to_string()
-    };
-    assert_eq!(correct(&out), correct(&out2));
+    assert_eq!(correct_count(&out), correct_count(&out2));
     assert!(
         out2.contains("/8)") && out2.contains("6 images had no predictions"),
         "{out2}"
@@ -469,32 +465,18 @@ fn jacquard_data_trains_runs_and_scores_end_to_end() {
     )
     .unwrap();
     let d = data.to_str().unwrap();
-    let cfg = detector::config::TrainConfig::default()
-        .overlay_file(&root().join("configs/ci-smoke.toml"))
-        .unwrap();
-    let mut cfg = cfg;
-    for s in [
-        format!("data.dataset={d:?}"),
-        "data.input=rgbd".into(),
-        "data.crop=480".into(),
-        "data.pad=75".into(),
-        "data.max_shift=75".into(),
-        "data.split=object".into(),
-        "data.fold=2".into(),
-        "run.max_steps=2".into(),
-    ] {
-        cfg = cfg.set(&s).unwrap();
-    }
-    let run = dir.path().join("run");
-    train::run::run(
-        &cfg,
-        &train::run::RunOptions {
-            out_dir: run.clone(),
-            start: train::run_dir::Start::Fresh,
-            quiet: true,
-        },
-    )
-    .unwrap();
+    let dataset = format!("data.dataset={d:?}");
+    let run = tiny_run_with(
+        dir.path(),
+        &[
+            &dataset,
+            "data.input=rgbd",
+            "data.crop=480",
+            "data.pad=75",
+            "data.max_shift=75",
+            "run.max_steps=2",
+        ],
+    );
     let r = run.to_str().unwrap();
     let (ok, out, err) = eval(&["run", "--checkpoint", r, "--warmup", "0"]);
     assert!(ok, "{err}");
@@ -525,11 +507,7 @@ fn jacquard_data_trains_runs_and_scores_end_to_end() {
         "object",
     ]);
     assert!(ok, "{err}");
-    let correct = |s: &str| {
-        let l = s.lines().find(|l| l.starts_with("accuracy:")).unwrap();
-        l[l.find('(').unwrap() + 1..l.find('/').unwrap()].to_string()
-    };
-    assert_eq!(correct(&out), correct(&out2));
+    assert_eq!(correct_count(&out), correct_count(&out2));
     assert!(out2.contains("/2)"), "{out2}");
 
     let batch = dir.path().join("batch.json");

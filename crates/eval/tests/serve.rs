@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-use common::{eval, root, tiny_run, tiny_run_with};
+use common::{detect_reference, root, tiny_run, tiny_run_with};
 use serde_json::Value;
 
 /// A running `eval serve`, killed when dropped.
@@ -114,17 +114,7 @@ fn detect_health_and_bad_input_over_loopback() {
     let image = root().join("data/cornell-synth/01/pcd0100r.png");
     let png = std::fs::read(&image).unwrap();
     // The reference: eval detect on the same checkpoint and image.
-    let (ok, out, err) = eval(&[
-        "detect",
-        "--checkpoint",
-        run.to_str().unwrap(),
-        "--image",
-        image.to_str().unwrap(),
-        "--top",
-        "3",
-    ]);
-    assert!(ok, "{err}");
-    let want: Value = serde_json::from_str(&out).unwrap();
+    let want = detect_reference(&run, &image, 3);
 
     let mut server = Server::start(&run, &["--max-body-bytes", "2000000"]);
     let a = agent();
@@ -279,17 +269,7 @@ fn a_depth_model_takes_the_depth_as_a_form_part() {
     let image = root().join("data/cornell-synth/01/pcd0100r.png");
     let png = std::fs::read(&image).unwrap();
     let tiff = std::fs::read(root().join("data/cornell-synth/01/pcd0100d.tiff")).unwrap();
-    let (ok, out, err) = eval(&[
-        "detect",
-        "--checkpoint",
-        run.to_str().unwrap(),
-        "--image",
-        image.to_str().unwrap(),
-        "--top",
-        "3",
-    ]);
-    assert!(ok, "{err}");
-    let want: Value = serde_json::from_str(&out).unwrap();
+    let want = detect_reference(&run, &image, 3);
 
     let mut server = Server::start(&run, &[]);
     let a = agent();

@@ -22,6 +22,31 @@ pub fn eval(args: &[&str]) -> (bool, String, String) {
     )
 }
 
+/// The correct count `N` of an `accuracy: …% (N/M)` line in `eval run` / `eval score` output.
+pub fn correct_count(out: &str) -> String {
+    let l = out
+        .lines()
+        .find(|l| l.starts_with("accuracy:"))
+        .unwrap_or_else(|| panic!("no accuracy line in {out}"));
+    l[l.find('(').unwrap() + 1..l.find('/').unwrap()].to_string()
+}
+
+/// What `eval detect --image IMAGE --top N` prints for a run, as JSON: the reference the
+/// service and the Python package are compared with.
+pub fn detect_reference(run: &Path, image: &Path, top: usize) -> serde_json::Value {
+    let (ok, out, err) = eval(&[
+        "detect",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--image",
+        image.to_str().unwrap(),
+        "--top",
+        &top.to_string(),
+    ]);
+    assert!(ok, "{err}");
+    serde_json::from_str(&out).unwrap()
+}
+
 /// A one-step run of the CI smoke network (object-wise fold 2).
 pub fn tiny_run(dir: &Path) -> PathBuf {
     tiny_run_with(dir, &[])
