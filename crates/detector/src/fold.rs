@@ -64,11 +64,78 @@ impl Fold {
         if cfg.data.max_test_images > 0 {
             test.truncate(cfg.data.max_test_images);
         }
+        let mut warnings = folds.warnings().to_vec();
+        warnings.extend(crop_warning(&dataset, cfg.data.crop));
         Ok(Fold {
             dataset,
             train,
             test,
-            warnings: folds.warnings().to_vec(),
+            warnings,
         })
+    }
+}
+
+/// A warning when `data.crop` keeps less than half of a Jacquard image's side: the paper's
+/// 320 px crop suits Cornell's 640x480 frames, not Jacquard's 1024x1024 renders, where it cuts
+/// most grasps off (configs/jacquard.toml crops the whole image).
+fn crop_warning(dataset: &GraspDataset, crop: u32) -> Option<String> {
+    if dataset.format() != cornell_data::DatasetFormat::Jacquard {
+        return None;
+    }
+    let side = dataset
+        .samples()
+        .iter()
+        .map(|s| s.width.min(s.height))
+        .min()?;
+    (crop * 2 < side).then(|| {
+        format!(
+            "data.crop = {crop} keeps the centre {crop} px of {side} px Jacquard images, where \
+             most grasps lie outside it; configs/jacquard.toml crops the whole image (data.crop = 1024)"
+        )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Cornell's crop on Jacquard-sized images is warned about; a crop near the image's side,
+    /// or any crop on Cornell data, is not.
+    #[test]
+    fn a_cornell_crop_on_jacquard_images_is_warned_about() {
+        let dir = tempfile::tempdir().unwrap();
+        cornell_data::synth::write_jacquard_dataset(
+            &cornell_data::synth::SynthConfig {
+                images: 4,
+                seed: 0,
+                poses_per_object: 1,
+            },
+            700,
+            dir.path(),
+        )
+        .unwrap();
+        let open = |crop: u32| {
+            TrainConfig::default()
+                .set(&format!(
+                    "data.dataset={:?}",
+                    dir.path().display().to_string()
+                ))
+                .unwrap()
+                .set(&format!("data.crop={crop}"))
+                .unwrap()
+                .set("data.num_folds=2")
+                .unwrap()
+        };
+        let fold = Fold::open(&open(320)).unwrap();
+        assert_eq!(fold.warnings.len(), 1, "{:?}", fold.warnings);
+        assert!(
+            fold.warnings[0]
+                .starts_with("data.crop = 320 keeps the centre 320 px of 700 px Jacquard images"),
+            "{:?}",
+            fold.warnings
+        );
+        assert!(Fold::open(&open(700)).unwrap().warnings.is_empty());
+        let cornell = TrainConfig::default().set("data.crop=100").unwrap();
+        assert!(Fold::open(&cornell).unwrap().warnings.is_empty());
     }
 }
