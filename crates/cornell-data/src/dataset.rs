@@ -254,9 +254,16 @@ fn looks_like_cornell(top: &[(String, PathBuf, bool)]) -> Result<bool> {
     Ok(false)
 }
 
-/// The Jacquard object folders at or below `dir` (itself, its subfolders, their subfolders),
-/// as (path relative to `dir`, path), sorted; and the part folders holding them.
-fn jacquard_folders(dir: &Path) -> Result<(Vec<(String, PathBuf)>, Vec<String>)> {
+/// The Jacquard folders found below a dataset folder.
+struct JacquardFolders {
+    /// Each object folder as (its path relative to the dataset folder, its path), sorted.
+    objects: Vec<(String, PathBuf)>,
+    /// The part folders holding object folders, sorted.
+    parts: Vec<String>,
+}
+
+/// The Jacquard object folders at or below `dir` (itself, its subfolders, their subfolders).
+fn jacquard_folders(dir: &Path) -> Result<JacquardFolders> {
     let has_grasps = |entries: &[(String, PathBuf, bool)]| {
         entries.iter().any(|(n, _, d)| {
             !d && matches!(
@@ -294,7 +301,7 @@ fn jacquard_folders(dir: &Path) -> Result<(Vec<(String, PathBuf)>, Vec<String>)>
             parts.push(name.clone());
         }
     }
-    Ok((objects, parts))
+    Ok(JacquardFolders { objects, parts })
 }
 
 impl GraspDataset {
@@ -322,7 +329,7 @@ impl GraspDataset {
                 let top = read_dir_sorted(dir)?;
                 if looks_like_cornell(&top)? {
                     DatasetFormat::Cornell
-                } else if !jacquard_folders(dir)?.0.is_empty() {
+                } else if !jacquard_folders(dir)?.objects.is_empty() {
                     DatasetFormat::Jacquard
                 } else {
                     return Err(Self::nothing_found(dir, &top, DatasetFormat::Auto));
@@ -377,7 +384,10 @@ impl GraspDataset {
     }
 
     fn open_jacquard(dir: &Path, options: &OpenOptions) -> Result<Self> {
-        let (folders, parts) = jacquard_folders(dir)?;
+        let JacquardFolders {
+            objects: folders,
+            parts,
+        } = jacquard_folders(dir)?;
         if folders.is_empty() {
             return Err(Self::nothing_found(
                 dir,

@@ -233,6 +233,7 @@ fn sync(device: &Device) {
 /// ARGS`): the GPU check carries one binary for both.
 pub const FLAG: &str = "--side-by-side";
 
+/// The bench: parses its arguments, runs the task, prints the figures (or the JSON line).
 pub fn main() {
     let args = parse_args().unwrap_or_else(|e| {
         eprintln!("{e}\n{USAGE}");
