@@ -142,8 +142,6 @@ pub struct GraspSample {
     pub id: ImageId,
     /// The name predictions files and messages use: `pcd0100`; Jacquard's `N_ID`.
     pub name: String,
-    /// The format of the dataset it comes from.
-    pub format: DatasetFormat,
     /// Its files.
     pub files: SampleFiles,
     /// Image width in pixels (from the PNG header).
@@ -238,17 +236,24 @@ fn read_dir_sorted(dir: &Path) -> Result<Vec<(String, PathBuf, bool)>> {
     Ok(out)
 }
 
+/// Whether a folder's entries include a Cornell file (`pcdNNNN…`).
+fn holds_cornell_files(entries: &[(String, PathBuf, bool)]) -> bool {
+    entries.iter().any(|(n, _, d)| !d && classify(n).is_some())
+}
+
+/// Whether an entry is one of the release's numbered folders (`01` … `10`).
+fn is_release_folder(name: &str, is_dir: bool) -> bool {
+    is_dir && name.len() == 2 && name.bytes().all(|b| b.is_ascii_digit())
+}
+
 /// Whether a folder holds Cornell files, directly or in a numbered release folder.
 fn looks_like_cornell(top: &[(String, PathBuf, bool)]) -> Result<bool> {
-    if top.iter().any(|(n, _, d)| !d && classify(n).is_some()) {
+    if holds_cornell_files(top) {
         return Ok(true);
     }
     for (name, path, is_dir) in top {
-        if *is_dir && name.len() == 2 && name.bytes().all(|b| b.is_ascii_digit()) {
-            let entries = read_dir_sorted(path)?;
-            if entries.iter().any(|(n, _, d)| !d && classify(n).is_some()) {
-                return Ok(true);
-            }
+        if is_release_folder(name, *is_dir) && holds_cornell_files(&read_dir_sorted(path)?) {
+            return Ok(true);
         }
     }
     Ok(false)
@@ -324,22 +329,32 @@ impl GraspDataset {
                 message: "is not a directory".into(),
             });
         }
-        let format = match options.format {
+        let mut dataset = match options.format {
             DatasetFormat::Auto => {
                 let top = read_dir_sorted(dir)?;
                 if looks_like_cornell(&top)? {
-                    DatasetFormat::Cornell
-                } else if !jacquard_folders(dir)?.objects.is_empty() {
-                    DatasetFormat::Jacquard
+                    Self::open_cornell(dir, options)?
                 } else {
-                    return Err(Self::nothing_found(dir, &top, DatasetFormat::Auto));
+                    // Walked once: the folders found decide the format and are then read.
+                    let folders = jacquard_folders(dir)?;
+                    if folders.objects.is_empty() {
+                        return Err(Self::nothing_found(dir, &top, DatasetFormat::Auto));
+                    }
+                    Self::open_jacquard(dir, folders, options)?
                 }
             }
-            f => f,
-        };
-        let mut dataset = match format {
-            DatasetFormat::Jacquard => Self::open_jacquard(dir, options)?,
-            _ => Self::open_cornell(dir, options)?,
+            DatasetFormat::Jacquard => {
+                let folders = jacquard_folders(dir)?;
+                if folders.objects.is_empty() {
+                    return Err(Self::nothing_found(
+                        dir,
+                        &read_dir_sorted(dir)?,
+                        DatasetFormat::Jacquard,
+                    ));
+                }
+                Self::open_jacquard(dir, folders, options)?
+            }
+            DatasetFormat::Cornell => Self::open_cornell(dir, options)?,
         };
         dataset.by_name = dataset
             .samples
@@ -383,18 +398,12 @@ impl GraspDataset {
         }
     }
 
-    fn open_jacquard(dir: &Path, options: &OpenOptions) -> Result<Self> {
+    /// Reads the object folders `jacquard_folders` found below `dir` (at least one).
+    fn open_jacquard(dir: &Path, found: JacquardFolders, options: &OpenOptions) -> Result<Self> {
         let JacquardFolders {
             objects: folders,
             parts,
-        } = jacquard_folders(dir)?;
-        if folders.is_empty() {
-            return Err(Self::nothing_found(
-                dir,
-                &read_dir_sorted(dir)?,
-                DatasetFormat::Jacquard,
-            ));
-        }
+        } = found;
         let mut samples = Vec::new();
         let mut objects = ObjectMap::default();
         let mut seen: BTreeMap<String, PathBuf> = BTreeMap::new();
@@ -454,7 +463,6 @@ impl GraspDataset {
                 samples.push(GraspSample {
                     id,
                     name: scene,
-                    format: DatasetFormat::Jacquard,
                     files: SampleFiles {
                         image,
                         labels,
@@ -526,9 +534,9 @@ impl GraspDataset {
         };
         scan(&top)?;
         for (name, path, is_dir) in &top {
-            if *is_dir && name.len() == 2 && name.bytes().all(|b| b.is_ascii_digit()) {
+            if is_release_folder(name, *is_dir) {
                 let entries = read_dir_sorted(path)?;
-                if entries.iter().any(|(n, _, d)| !d && classify(n).is_some()) {
+                if holds_cornell_files(&entries) {
                     folders.push(name.clone());
                     scan(&entries)?;
                 }
@@ -603,7 +611,6 @@ impl GraspDataset {
         Ok(GraspSample {
             id,
             name: id.to_string(),
-            format: DatasetFormat::Cornell,
             files: SampleFiles {
                 image,
                 labels: cpos,
@@ -766,12 +773,9 @@ impl GraspSample {
             return Ok(None);
         }
         let Some(path) = &self.files.depth else {
-            let expected = self.files.image.with_file_name(match self.format {
-                DatasetFormat::Jacquard => {
-                    format!("{}{}", self.name, crate::jacquard::PERFECT_DEPTH_SUFFIX)
-                }
-                _ => format!("{}d.tiff", self.name),
-            });
+            // Every sample's image has one of the two names depth_path_beside knows.
+            let expected =
+                depth_path_beside(&self.files.image).unwrap_or_else(|| self.files.image.clone());
             return Err(DataError::Input(format!(
                 "{}: no such depth image; data.input = \"{kind}\" reads one for every image",
                 expected.display()
@@ -779,6 +783,20 @@ impl GraspSample {
         };
         load_depth(path).map(Some)
     }
+}
+
+/// Where a dataset keeps the depth image of a colour image: Cornell's `pcdNNNNd.tiff` beside
+/// `pcdNNNNr.png` (any `…r.png` → `…d.tiff`), Jacquard's `N_ID_perfect_depth.tiff` beside
+/// `N_ID_RGB.png`; `None` for a file of neither name.
+pub fn depth_path_beside(image: &Path) -> Option<PathBuf> {
+    let name = image.file_name()?.to_str()?;
+    if let Some((scene, JacquardFile::Rgb)) = crate::jacquard::classify_name(name) {
+        return Some(
+            image.with_file_name(format!("{scene}{}", crate::jacquard::PERFECT_DEPTH_SUFFIX)),
+        );
+    }
+    let stem = name.strip_suffix("r.png")?;
+    Some(image.with_file_name(format!("{stem}d.tiff")))
 }
 
 /// Decodes a single-channel float32 TIFF depth image (ggcnn's `pcdNNNNd.tiff`, Jacquard's

@@ -29,8 +29,8 @@ pub mod z_file;
 
 pub use dataset::{
     DEFAULT_MIN_IMAGE_SIZE, DatasetFormat, DatasetStats, DepthImage, GraspDataset, GraspSample,
-    Layout, OpenOptions, SampleFiles, depth_from_tiff_bytes, image_dimensions, load_depth,
-    load_rgb,
+    Layout, OpenOptions, SampleFiles, depth_from_tiff_bytes, depth_path_beside, image_dimensions,
+    load_depth, load_rgb,
 };
 pub use error::{DataError, RectLineProblem, Result};
 pub use grasp_geom::rng;

@@ -28,15 +28,16 @@ pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
             .collect::<std::io::Result<_>>()
             .with_context(|| format!("reading the folder {}", dir.display()))?;
         entries.sort();
-        for p in entries {
-            let jacquard_mask = p
-                .file_name()
+        let jacquard_mask = |p: &Path| {
+            p.file_name()
                 .and_then(|n| n.to_str())
                 .and_then(jacquard::classify_name)
-                .is_some_and(|(_, kind)| kind == JacquardFile::Mask);
+                .is_some_and(|(_, kind)| kind == JacquardFile::Mask)
+        };
+        for p in entries {
             if p.is_dir() {
                 walk(&p, out)?;
-            } else if !jacquard_mask
+            } else if !jacquard_mask(&p)
                 && p.extension()
                     .and_then(|e| e.to_str())
                     .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
@@ -190,12 +191,8 @@ pub fn detect_images(
 /// `pcdNNNNr.png`, Jacquard's `N_ID_perfect_depth.tiff` for `N_ID_RGB.png` (a network that
 /// reads depth needs it for every image).
 pub fn depth_beside(image: &Path) -> Result<PathBuf> {
-    let name = image.file_name().and_then(|n| n.to_str()).unwrap_or("");
-    if let Some((scene, JacquardFile::Rgb)) = jacquard::classify_name(name) {
-        return Ok(image.with_file_name(format!("{scene}{}", jacquard::PERFECT_DEPTH_SUFFIX)));
-    }
-    match name.strip_suffix("r.png") {
-        Some(stem) => Ok(image.with_file_name(format!("{stem}d.tiff"))),
+    match cornell_data::depth_path_beside(image) {
+        Some(depth) => Ok(depth),
         None => anyhow::bail!(
             "{}: this network reads depth, found beside a Cornell image pcdNNNNr.png as pcdNNNNd.tiff \
              or a Jacquard image N_ID_RGB.png as N_ID_perfect_depth.tiff; give the depth with --depth \
