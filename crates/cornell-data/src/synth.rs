@@ -600,21 +600,14 @@ pub fn render_scene_on(config: &SynthConfig, index: usize, canvas: &Canvas) -> S
         }
     }
     let place = |rs: &[GraspRect]| rs.iter().map(|r| r.transformed(&pose)).collect::<Vec<_>>();
-    let depth_of = |holes| {
-        render_depth(
-            config.seed,
-            index,
-            &spec,
-            &inv,
-            object_height(config.seed, object),
-            canvas,
-            holes,
-        )
-    };
-    let mask = image::GrayImage::from_fn(width, height, |x, y| {
-        let p = Point::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
-        image::Luma([if spec.contains(inv.apply(p)) { 255 } else { 0 }])
-    });
+    let (depth, perfect_depth, mask) = render_depth(
+        config.seed,
+        index,
+        &spec,
+        &inv,
+        object_height(config.seed, object),
+        canvas,
+    );
     Scene {
         id: ImageId(FIRST_ID + index as u32),
         image: img,
@@ -626,8 +619,8 @@ pub fn render_scene_on(config: &SynthConfig, index: usize, canvas: &Canvas) -> S
             background: bg as u32,
         },
         kind: spec.kind,
-        depth: depth_of(true),
-        perfect_depth: depth_of(false),
+        depth,
+        perfect_depth,
         mask,
     }
 }
@@ -643,10 +636,12 @@ fn object_height(seed: u64, object: usize) -> f64 {
     SplitMix64::from_key(&[seed, 5, object as u64]).uniform(0.02, 0.08)
 }
 
-/// The depth image of a scene: the table plane, the object's flat top `height` nearer the
-/// camera (sampled at pixel centres: a sensor does not blend an edge), and, with `holes`,
-/// zeros where a structured-light sensor has none: the object's shadow, offset as the colour
-/// image's, and two small dropouts on the table.
+/// The depth images and the mask of a scene, in one pass over the pixels (sampled at pixel
+/// centres: a sensor does not blend an edge):
+/// - the perfect depth: the table plane, the object's flat top `height` nearer the camera;
+/// - the sensor's depth: the same with zeros where a structured-light sensor has none, the
+///   object's shadow (offset as the colour image's) and two small dropouts on the table;
+/// - the object's mask (255 on the object, 0 elsewhere).
 fn render_depth(
     seed: u64,
     index: usize,
@@ -654,8 +649,7 @@ fn render_depth(
     inv: &Similarity,
     height: f64,
     canvas: &Canvas,
-    holes: bool,
-) -> DepthImage {
+) -> (DepthImage, DepthImage, image::GrayImage) {
     let (width, rows, s) = (canvas.width, canvas.height, canvas.scale);
     let mut rng = SplitMix64::from_key(&[seed, 6, index as u64]);
     let dropouts: Vec<(u32, u32, u32, u32)> = (0..2)
@@ -669,30 +663,42 @@ fn render_depth(
             (x, y, w, h)
         })
         .collect();
-    let mut data = Vec::with_capacity((width * rows) as usize);
+    let n = (width * rows) as usize;
+    let (mut sensor, mut perfect, mut mask) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
     for y in 0..rows {
         for x in 0..width {
             let p = Point::new(f64::from(x) + 0.5, f64::from(y) + 0.5);
-            let d = if spec.contains(inv.apply(p)) {
-                quantised(canvas.table_depth(y) - height)
-            } else if holes
-                && (spec.contains(inv.apply(Point::new(p.x - 4.0 * s, p.y - 5.0 * s)))
-                    || dropouts.iter().any(|&(dx, dy, w, h)| {
-                        (dx..dx + w).contains(&x) && (dy..dy + h).contains(&y)
-                    }))
-            {
-                0.0
-            } else {
-                quantised(canvas.table_depth(y))
-            };
-            data.push(d);
+            if spec.contains(inv.apply(p)) {
+                let d = quantised(canvas.table_depth(y) - height);
+                sensor.push(d);
+                perfect.push(d);
+                mask.push(255u8);
+                continue;
+            }
+            let table = quantised(canvas.table_depth(y));
+            let hole = spec.contains(inv.apply(Point::new(p.x - 4.0 * s, p.y - 5.0 * s)))
+                || dropouts
+                    .iter()
+                    .any(|&(dx, dy, w, h)| (dx..dx + w).contains(&x) && (dy..dy + h).contains(&y));
+            sensor.push(if hole { 0.0 } else { table });
+            perfect.push(table);
+            mask.push(0);
         }
     }
-    DepthImage {
+    let image = |data| DepthImage {
         width,
         height: rows,
         data,
-    }
+    };
+    (
+        image(sensor),
+        image(perfect),
+        image::GrayImage::from_raw(width, rows, mask).expect("one byte per pixel"),
+    )
 }
 
 /// Writes a float32 depth TIFF, Deflate-compressed (the embedded dataset ships in git).
