@@ -148,6 +148,60 @@ impl PyDetector {
     fn get(&self) -> RwLockReadGuard<'_, detector::Detector> {
         self.inner.read().unwrap_or_else(PoisonError::into_inner)
     }
+
+    /// Refuses a depth image for an rgb model, and its absence for a model that reads depth.
+    fn check_depth_given(&self, given: bool) -> PyResult<()> {
+        let input = self.get().input();
+        match (input.uses_depth(), given) {
+            (false, true) => Err(R2graspError::new_err(format!(
+                "this model takes RGB input (data.input = {input}): pass no depth"
+            ))),
+            (true, false) => Err(R2graspError::new_err(format!(
+                "this model reads data.input = \"{input}\": pass the image's depth too \
+                 (depth=, a float32 (H, W) array in metres)"
+            ))),
+            _ => Ok(()),
+        }
+    }
+
+    /// The end `detect` and `detect_file` share: `top` checked, the depth's size checked
+    /// against the image's, the network run without the interpreter lock, the best `top`
+    /// grasps as dicts.
+    fn grasps<'py>(
+        &self,
+        py: Python<'py>,
+        image: &RgbImage,
+        depth: Option<&cornell_data::DepthImage>,
+        top: Option<usize>,
+    ) -> PyResult<Bound<'py, PyList>> {
+        if top == Some(0) {
+            return Err(PyValueError::new_err(
+                "top must be at least 1 (or None for all)",
+            ));
+        }
+        if let Some(d) = depth
+            && (d.width, d.height) != image.dimensions()
+        {
+            return Err(PyValueError::new_err(format!(
+                "depth has shape ({}, {}), rgb ({}, {}, 3): pass the image's own depth",
+                d.height,
+                d.width,
+                image.height(),
+                image.width()
+            )));
+        }
+        let grasps = py
+            .detach(|| self.get().detect_with_depth(image, depth))
+            .map_err(to_py)?;
+        let list = PyList::empty(py);
+        for g in grasps.iter().take(top.unwrap_or(usize::MAX)) {
+            list.append(grasp_dict(
+                py,
+                &PredictedGrasp::from_rect(&g.rect, g.score),
+            )?)?;
+        }
+        Ok(list)
+    }
 }
 
 #[pymethods]
@@ -177,22 +231,8 @@ impl PyDetector {
         depth: Option<&Bound<'py, PyAny>>,
         top: Option<usize>,
     ) -> PyResult<Bound<'py, PyList>> {
-        let input = self.get().input();
         let depth = depth.filter(|d| !d.is_none());
-        match (input.uses_depth(), depth.is_some()) {
-            (false, true) => {
-                return Err(R2graspError::new_err(format!(
-                    "this model takes RGB input (data.input = {input}): pass no depth"
-                )));
-            }
-            (true, false) => {
-                return Err(R2graspError::new_err(format!(
-                    "this model reads data.input = \"{input}\": pass the image's depth too \
-                     (depth=, a float32 (H, W) array in metres)"
-                )));
-            }
-            _ => {}
-        }
+        self.check_depth_given(depth.is_some())?;
         if top == Some(0) {
             return Err(PyValueError::new_err(
                 "top must be at least 1 (or None for all)",
@@ -200,28 +240,7 @@ impl PyDetector {
         }
         let image = rgb_image(rgb)?;
         let depth = depth.map(depth_image).transpose()?;
-        if let Some(d) = &depth
-            && (d.width, d.height) != image.dimensions()
-        {
-            return Err(PyValueError::new_err(format!(
-                "depth has shape ({}, {}), rgb ({}, {}, 3): pass the image's own depth",
-                d.height,
-                d.width,
-                image.height(),
-                image.width()
-            )));
-        }
-        let grasps = py
-            .detach(|| self.get().detect_with_depth(&image, depth.as_ref()))
-            .map_err(to_py)?;
-        let list = PyList::empty(py);
-        for g in grasps.iter().take(top.unwrap_or(usize::MAX)) {
-            list.append(grasp_dict(
-                py,
-                &PredictedGrasp::from_rect(&g.rect, g.score),
-            )?)?;
-        }
-        Ok(list)
+        self.grasps(py, &image, depth.as_ref(), top)
     }
 
     /// `detect_file(path, depth=None, top=1)`: as `detect` on a PNG or JPEG file. A model that
@@ -235,28 +254,22 @@ impl PyDetector {
         depth: Option<PathBuf>,
         top: Option<usize>,
     ) -> PyResult<Bound<'py, PyList>> {
-        let input = self.get().input();
-        if !input.uses_depth() && depth.is_some() {
-            return Err(R2graspError::new_err(format!(
-                "this model takes RGB input (data.input = {input}): pass no depth"
-            )));
-        }
-        let depth_array = if input.uses_depth() {
-            let file = match depth {
-                Some(f) => f,
-                None => eval::batch::depth_beside(&path).map_err(to_py)?,
-            };
-            Some(read_depth(py, file)?)
-        } else {
-            None
+        // A depth model reads the file beside the image unless one is given.
+        let depth = match depth {
+            None if self.get().input().uses_depth() => {
+                Some(eval::batch::depth_beside(&path).map_err(to_py)?)
+            }
+            given => given,
         };
-        let arr = read_image(py, path)?;
-        self.detect(
-            py,
-            arr.as_any(),
-            depth_array.as_ref().map(|a| a.as_any()),
-            top,
-        )
+        self.check_depth_given(depth.is_some())?;
+        let depth = depth
+            .map(|f| py.detach(|| cornell_data::load_depth(&f)))
+            .transpose()
+            .map_err(|e| to_py(e.into()))?;
+        let image = py
+            .detach(|| cornell_data::load_rgb(&path))
+            .map_err(|e| to_py(e.into()))?;
+        self.grasps(py, &image, depth.as_ref(), top)
     }
 
     /// `score(dataset=None, split=None, fold=None, all=False, angle_deg=30.0, iou=0.25)`:
