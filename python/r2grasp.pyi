@@ -54,6 +54,14 @@ class Detector:
         """``detect`` on a PNG or JPEG file; a depth model reads ``depth`` (a float32 TIFF in
         metres), by default the file beside the image (Cornell's ``pcdNNNNd.tiff``,
         Jacquard's ``N_ID_perfect_depth.tiff``)."""
+    def network_input(
+        self, rgb: npt.NDArray[np.uint8], depth: Optional[npt.NDArray[Any]] = None
+    ) -> npt.NDArray[np.float32]:
+        """What the network reads for this image, as ``detect`` runs it: float32 of shape
+        (C, S, S), the test transform's output with the colour ImageNet-normalised and the
+        depth prepared (``prepare_depth``) and resampled by nearest neighbour, in the order of
+        ``input`` (``"rgb"``: R, G, B; ``"rgd"``: R, G, depth as blue; ``"rgbd"``: R, G, B,
+        depth; ``"depth"``: depth)."""
     def score(
         self,
         dataset: Optional[_Path] = None,
@@ -104,3 +112,9 @@ def score(
     all images or one fold's test images (``fold``, ``split``, ``seed`` as in training)."""
 
 score_predictions = score
+
+def prepare_depth(depth: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
+    """A raw depth image (metres, float32 or float64 of shape (H, W); NaN, 0 or negative: no
+    reading) as depth networks read it before the test transform: holes filled layer by
+    layer with the mean of their known neighbours, then standardised over the image and
+    clipped to ±4."""

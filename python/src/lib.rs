@@ -16,7 +16,7 @@
 //! opening edge's direction counter-clockwise from the image's x-axis as seen on screen.
 //! Errors raise `r2grasp.R2graspError` with the message the command-line tools print.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{PoisonError, RwLock, RwLockReadGuard};
 
 use detector::Which;
@@ -130,6 +130,22 @@ fn depth_image(obj: &Bound<'_, PyAny>) -> PyResult<cornell_data::DepthImage> {
     })
 }
 
+/// A depth image of another size than its colour image: a ValueError naming both shapes.
+fn check_depth_size(image: &RgbImage, depth: Option<&cornell_data::DepthImage>) -> PyResult<()> {
+    match depth {
+        Some(d) if (d.width, d.height) != image.dimensions() => {
+            Err(PyValueError::new_err(format!(
+                "depth has shape ({}, {}), rgb ({}, {}, 3): pass the image's own depth",
+                d.height,
+                d.width,
+                image.height(),
+                image.width()
+            )))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// A trained grasp detector: the network of an r2grasp checkpoint with its test transform.
 ///
 /// `Detector(path, device=None, last=False)`: `path` is a run directory (its best.ckpt, else
@@ -179,17 +195,7 @@ impl PyDetector {
                 "top must be at least 1 (or None for all)",
             ));
         }
-        if let Some(d) = depth
-            && (d.width, d.height) != image.dimensions()
-        {
-            return Err(PyValueError::new_err(format!(
-                "depth has shape ({}, {}), rgb ({}, {}, 3): pass the image's own depth",
-                d.height,
-                d.width,
-                image.height(),
-                image.width()
-            )));
-        }
+        check_depth_size(image, depth)?;
         let grasps = py
             .detach(|| self.get().detect_with_depth(image, depth))
             .map_err(to_py)?;
@@ -270,6 +276,37 @@ impl PyDetector {
             .detach(|| cornell_data::load_rgb(&path))
             .map_err(|e| to_py(e.into()))?;
         self.grasps(py, &image, depth.as_ref(), top)
+    }
+
+    /// `network_input(rgb, depth=None)`: what the network reads for this image, as `detect`
+    /// would run it: a float32 array of shape (C, S, S), the test transform's output with the
+    /// colour ImageNet-normalised and the depth prepared (holes filled, standardised), in the
+    /// order of `input` (`rgb`: R, G, B; `rgd`: R, G, depth as blue; `rgbd`: R, G, B, depth;
+    /// `depth`: depth).
+    #[pyo3(signature = (rgb, depth = None))]
+    fn network_input<'py>(
+        &self,
+        py: Python<'py>,
+        rgb: &Bound<'py, PyAny>,
+        depth: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, numpy::PyArray3<f32>>> {
+        let depth = depth.filter(|d| !d.is_none());
+        self.check_depth_given(depth.is_some())?;
+        let image = rgb_image(rgb)?;
+        let depth = depth.map(depth_image).transpose()?;
+        check_depth_size(&image, depth.as_ref())?;
+        let (data, [_, c, h, w]) = py
+            .detach(|| -> anyhow::Result<_> {
+                let (x, _) = self.get().network_input(&image, depth.as_ref())?;
+                let dims = x.dims();
+                let data = x
+                    .into_data()
+                    .try_into_vec::<f32>()
+                    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+                Ok((data, dims))
+            })
+            .map_err(to_py)?;
+        numpy::PyArray1::from_vec(py, data).reshape([c, h, w])
     }
 
     /// `score(dataset=None, split=None, fold=None, all=False, angle_deg=30.0, iou=0.25)`:
@@ -452,6 +489,22 @@ fn read_depth(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, numpy::PyArra
     numpy::PyArray1::from_vec(py, d.data).reshape([d.height as usize, d.width as usize])
 }
 
+/// `prepare_depth(depth)`: a raw depth image (metres, float32 or float64 of shape (H, W); NaN,
+/// 0 or negative = no reading) as depth networks read it, before the test transform: holes
+/// filled layer by layer with the mean of their known neighbours, then standardised over the
+/// image and clipped to ±4 (float32, same shape).
+#[pyfunction]
+fn prepare_depth<'py>(
+    py: Python<'py>,
+    depth: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, numpy::PyArray2<f32>>> {
+    let raw = depth_image(depth)?;
+    let d = py
+        .detach(|| cornell_data::depth::prepare_depth(&raw, Path::new("depth")))
+        .map_err(|e| to_py(e.into()))?;
+    numpy::PyArray1::from_vec(py, d.data).reshape([d.height as usize, d.width as usize])
+}
+
 /// r2grasp: grasp detection with R2CNN, models trained by the r2grasp command-line tools.
 #[pymodule]
 fn r2grasp(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -461,6 +514,7 @@ fn r2grasp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(score_predictions, m)?)?;
     m.add_function(wrap_pyfunction!(read_image, m)?)?;
     m.add_function(wrap_pyfunction!(read_depth, m)?)?;
+    m.add_function(wrap_pyfunction!(prepare_depth, m)?)?;
     // `r2grasp.score(...)` as the issue and README name it.
     m.add("score", m.getattr("score_predictions")?)?;
     Ok(())

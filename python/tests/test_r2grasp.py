@@ -180,6 +180,71 @@ def test_a_depth_model_takes_depth_arrays_and_files(rgbd_run, det):
         r2grasp.read_depth(ROOT / "no-such.tiff")
 
 
+def peer_input():
+    """scripts/pytorch-peer/cornell_input.py, the PyTorch peer's input code (numpy only)."""
+    import importlib
+    import sys
+
+    sys.path.insert(0, str(ROOT / "scripts" / "pytorch-peer"))
+    sys.dont_write_bytecode = True
+    try:
+        return importlib.import_module("cornell_input")
+    finally:
+        sys.path.pop(0)
+
+
+def depth_files():
+    """The embedded depth images, and the real ones of $CORNELL_SAMPLE (holes of real scans)."""
+    files = sorted((ROOT / "data" / "cornell-synth").glob("*/pcd*d.tiff"))[:6]
+    sample = os.environ.get("CORNELL_SAMPLE")
+    if sample:
+        real = sorted(Path(sample).rglob("pcd*d.tiff"))
+        assert real, f"CORNELL_SAMPLE={sample} has no depth images"
+        files += real
+    return files
+
+
+def test_prepare_depth_is_the_peers_bit_for_bit():
+    # The PyTorch peer's preparation (hole fill, standardisation), written from
+    # cornell_data::depth, gives the very same float32 values as the Rust side: an exported
+    # depth network sees the same input on both sides.
+    ci = peer_input()
+    for f in depth_files():
+        raw = r2grasp.read_depth(f)
+        ours = r2grasp.prepare_depth(raw)
+        assert ours.shape == raw.shape and ours.dtype == np.float32
+        assert np.array_equal(ours, ci.prepare_depth(raw)), f
+        assert np.abs(ours).max() <= 4.0 and not np.isnan(ours).any()
+    with pytest.raises(r2grasp.R2graspError, match="has no valid depth"):
+        r2grasp.prepare_depth(np.zeros((4, 4), dtype=np.float32))
+
+
+def test_network_input_is_the_peers(rgbd_run, det):
+    # What the network reads, channel by channel: the colour as the test transform renders it
+    # and ImageNet-normalised (as detect runs it), the depth prepared and rendered by nearest
+    # neighbour; the peer's depth rendering (cornell_input.PaperTransform.render_depth) gives
+    # the same values.
+    ci = peer_input()
+    d = r2grasp.Detector(str(rgbd_run))
+    rgb, depth = r2grasp.read_image(IMAGE), r2grasp.read_depth(DEPTH)
+    x = d.network_input(rgb, depth=depth)
+    t = d.config["data"]
+    assert x.shape == (4, t["out_size"], t["out_size"]) and x.dtype == np.float32
+    transform = ci.TestTransform(t["crop"], t["test_pad"], t["out_size"], (0, 0, 0))
+    z = transform.transform().render_depth(ci.prepare_depth(depth))
+    assert np.array_equal(x[3], z)
+    colour = det.network_input(rgb)
+    assert colour.shape == (3,) + x.shape[1:] and np.array_equal(colour, x[:3])
+    shown = transform.apply(rgb)[0].astype(np.float32) / np.float32(255.0)
+    mean, std = np.float32([0.485, 0.456, 0.406]), np.float32([0.229, 0.224, 0.225])
+    for ch in range(3):
+        assert np.array_equal(colour[ch], (shown[..., ch] - mean[ch]) / std[ch]), ch
+    with pytest.raises(r2grasp.R2graspError, match="pass the image.s depth"):
+        d.network_input(rgb)
+    with pytest.raises(r2grasp.R2graspError, match="takes RGB input"):
+        det.network_input(rgb, depth=depth)
+
+
 def test_score_matches_eval_run(det, run_dir, tmp_path):
     out = tmp_path / "eval"
     run("eval", "run", "--checkpoint", run_dir, "--out", out)

@@ -84,8 +84,10 @@ def read_expect(path):
     return e
 
 
-def detect(weights, image_path, threads=1):
-    """(peer grasps in original pixels as eval detect's dicts, all of them; info dict)."""
+def detect(weights, image_path, threads=1, depth_path=None):
+    """(peer grasps in original pixels as eval detect's dicts, all of them; info dict). A
+    network of a depth input reads `depth_path` (default: the depth file beside the image, as
+    eval detect finds it), prepared and transformed as Detector::detect_with_depth."""
     import numpy as np
     import torch
 
@@ -97,7 +99,20 @@ def detect(weights, image_path, threads=1):
     img = cornell_input.read_image_rgb(image_path)
     h, w, _ = img.shape
     net_input, _, forward = transform.apply(img)
-    dets = model.forward_infer(images_to_tensor([net_input]))
+    depths, z_sum = None, None
+    if cfg.input != "rgb":
+        if depth_path is None:
+            depth_path = cornell_input.depth_path_beside(image_path)
+        if depth_path is None:
+            raise ValueError(
+                f"{weights} reads data.input = {cfg.input!r}: give --depth (no depth file name is known beside {image_path})"
+            )
+        raw = cornell_input.read_depth(depth_path)
+        if raw.shape != (h, w):
+            raise ValueError(f"{depth_path}: depth is {raw.shape[1]}x{raw.shape[0]}, the image {w}x{h}")
+        z = transform.transform().render_depth(cornell_input.prepare_depth(raw, depth_path))
+        depths, z_sum = [z], float(np.sum(z, dtype=np.float64))
+    dets = model.forward_infer(images_to_tensor([net_input], depths=depths, input=cfg.input))
     rects = np.array([d[0] for d in dets], dtype=np.float64).reshape(-1, 5)
     orig = forward.inverse().transform_rects(rects)
     grasps = [
@@ -115,6 +130,9 @@ def detect(weights, image_path, threads=1):
         "weights": weights,
         "writer": model.export_metadata.get("writer"),
         "backbone": cfg.backbone,
+        "input": cfg.input,
+        "depth": depth_path if cfg.input != "rgb" else None,
+        "depth_sum": z_sum,
         "inclined_nms": cfg.inclined_nms,
         "score_thresh": cfg.score_thresh,
         "transform": json.loads(transform.to_json()),
@@ -134,6 +152,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--weights", required=True, help="safetensors file written by `eval export`")
     ap.add_argument("--image", required=True, help="the original image (PNG; JPEG decoders may differ)")
+    ap.add_argument("--depth", help="the image's depth TIFF, for a network of a depth input (default: beside the image)")
     ap.add_argument("--expect", help="stdout of `eval detect --checkpoint RUN --image IMG --top N`")
     ap.add_argument("--top", type=int, help="grasps to compare (default: all that --expect lists)")
     ap.add_argument("--json", action="store_true", help="print one JSON report instead of the table")
@@ -150,7 +169,7 @@ def main():
             file=sys.stderr,
         )
     try:
-        peer, info = detect(a.weights, a.image, a.threads)
+        peer, info = detect(a.weights, a.image, a.threads, a.depth)
     except (ValueError, OSError, RuntimeError) as e:
         raise SystemExit(f"error: {e}")
 
@@ -227,7 +246,9 @@ def main():
         )
         return 0 if ok else 1
 
-    print(f"weights {a.weights} ({info['writer']}), {info['backbone']}, transform {info['transform']}")
+    print(f"weights {a.weights} ({info['writer']}), {info['backbone']}, input {info['input']}, transform {info['transform']}")
+    if info["depth"]:
+        print(f"depth {info['depth']}, sum of the prepared network-input depth {info['depth_sum']:.6f}")
     print(f"image {a.image} {info['image_size'][0]}x{info['image_size'][1]}, network input checksum {info['input_checksum']}")
     print(f"torch {info['torch']}, {info['threads']} thread(s); comparing the top {n} of {a.expect}")
     head = " ".join(f"{k:>10}" for k in ("x", "y", "w", "h", "angle°")) + f" {'score':>8}"

@@ -10,6 +10,10 @@ Two versions:
   Rust chain crop -> pad -> (shift, rotation) -> resize as one similarity, rendered exactly as
   PaperTransform::render, with the same float64 operations in the same order, and its
   inverse for mapping detections back to original pixels (Detector::detect).
+- Depth (networks of data.input rgd, rgbd, depth): `read_depth`, `prepare_depth` (holes filled,
+  standardised per image: cornell_data::depth) and `PaperTransform.render_depth`
+  (nearest-neighbour, as PaperTransform::render_depth), each with the Rust side's operations
+  in its order, so both sides hand the network the same depth values.
 
 The benchmark's `test_transform`:
 
@@ -285,6 +289,31 @@ class PaperTransform:
         out = np.where(inside[..., None], np.clip(v, 0, 255), fill)
         return out.astype(np.uint8)
 
+    def render_depth(self, z):
+        """Prepared float32 [H, W] depth (`prepare_depth`) → float32 [out, out]
+        (PaperTransform::render_depth): output pixel (u, v) takes the value of the one canvas
+        pixel whose square holds its centre mapped back (nearest neighbour: no depth blended
+        across an object's edge); 0, the image's mean depth, outside the crop."""
+        h, w = z.shape
+        self.validate(w, h)
+        ox, oy = self.crop_origin(w, h)
+        pad, crop = self.pad, self.crop
+        tx, ty = self.shift
+        inv = self.canvas_to_output().inverse().matrix()
+        s = self.canvas()
+        n = self.out_size
+        xu = (np.arange(n, dtype=np.float64) + 0.5)[None, :]
+        yv = (np.arange(n, dtype=np.float64) + 0.5)[:, None]
+        qx = inv[0][0] * xu + inv[0][1] * yv + inv[0][2]
+        qy = inv[1][0] * xu + inv[1][1] * yv + inv[1][2]
+        inside = (qx >= 0.0) & (qx < s) & (qy >= 0.0) & (qy < s)
+        i = np.where(inside, np.floor(qx), 0).astype(np.int64)
+        j = np.where(inside, np.floor(qy), 0).astype(np.int64)
+        ci, cj = i - tx - pad, j - ty - pad
+        ok = inside & (ci >= 0) & (ci < crop) & (cj >= 0) & (cj < crop)
+        v = z[np.clip(oy + cj, 0, h - 1), np.clip(ox + ci, 0, w - 1)]
+        return np.where(ok, v, np.float32(0.0)).astype(np.float32)
+
     def apply(self, src, rects=None):
         """(output image, kept rects mapped to output pixels, forward similarity): the
         PaperTransform::apply policy, a rectangle kept iff its centre is on content."""
@@ -368,3 +397,97 @@ def read_image_rgb(path):
     if t.dtype != __import__("torch").uint8:
         raise ValueError(f"{path}: {t.dtype} image; convert it to 8 bits per channel")
     return t.permute(1, 2, 0).contiguous().numpy()
+
+
+# ---------------------------------------------------------------- depth (cornell_data::depth)
+
+# cornell_data::depth::Z_CLIP: the largest |z| of a prepared depth image.
+Z_CLIP = 4.0
+
+
+def depth_path_beside(image_path):
+    """cornell_data::depth_path_beside: Cornell's pcdNNNNd.tiff beside pcdNNNNr.png (any
+    `…r.png` → `…d.tiff`), Jacquard's N_ID_perfect_depth.tiff beside N_ID_RGB.png; None for
+    any other name."""
+    d, name = os.path.split(image_path)
+    if name.endswith("_RGB.png") and len(name) > len("_RGB.png"):
+        return os.path.join(d, name[: -len("_RGB.png")] + "_perfect_depth.tiff")
+    if name.endswith("r.png"):
+        return os.path.join(d, name[: -len("r.png")] + "d.tiff")
+    return None
+
+
+def read_depth(path):
+    """float32 [H, W] metres of a single-channel float32 TIFF (cornell_data::load_depth: any
+    other kind of TIFF is refused, naming the file)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            if im.mode != "F":
+                raise ValueError(f"{path}: expected a single-channel float32 depth image, found PIL mode {im.mode}")
+            return np.asarray(im, dtype=np.float32).copy()
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read the depth image: {e}") from None
+
+
+def is_hole(d):
+    """cornell_data::depth::is_hole: not finite, or not above zero."""
+    return ~(np.isfinite(d) & (d > 0))
+
+
+# The 8 neighbours in the order fill_holes sums them (dy outer, dx inner, both -1..=1).
+_NEIGHBOURS = [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dy) != (0, 0)]
+
+
+def _shifted(a, dx, dy, empty):
+    """b[y, x] = a[y + dy, x + dx], `empty` where that is outside the image."""
+    h, w = a.shape
+    b = np.full_like(a, empty)
+    ys, yd = (slice(dy, h), slice(0, h - dy)) if dy >= 0 else (slice(0, h + dy), slice(-dy, h))
+    xs, xd = (slice(dx, w), slice(0, w - dx)) if dx >= 0 else (slice(0, w + dx), slice(-dx, w))
+    b[yd, xd] = a[ys, xs]
+    return b
+
+
+def fill_holes(depth, source="the depth image"):
+    """cornell_data::depth::fill_holes on a copy: layer by layer from a hole's border inward,
+    every hole pixel with known 8-neighbours takes their mean (float64 sum in the neighbours'
+    order, divided by their count, rounded to float32); a layer reads only pixels known before
+    it. Returns (filled float32 [H, W], number of pixels filled)."""
+    d = np.array(depth, dtype=np.float32)
+    known = ~is_hole(d)
+    holes = int((~known).sum())
+    if holes == 0:
+        return d, 0
+    if holes == d.size:
+        raise ValueError(f"{source}: has no valid depth (every pixel is 0, negative or NaN)")
+    while True:
+        total = np.zeros(d.shape, dtype=np.float64)
+        count = np.zeros(d.shape, dtype=np.int64)
+        for dx, dy in _NEIGHBOURS:
+            k = _shifted(known, dx, dy, False)
+            v = _shifted(d, dx, dy, np.float32(0.0)).astype(np.float64)
+            total = np.where(k, total + v, total)
+            count += k
+        layer = ~known & (count > 0)
+        if not layer.any():
+            return d, holes
+        d[layer] = (total[layer] / count[layer]).astype(np.float32)
+        known |= layer
+
+
+def prepare_depth(raw, source="the depth image"):
+    """cornell_data::depth::prepare_depth: holes filled, then z = (d - mean) / std over the
+    image (float64, summed in pixel order as the Rust side's iterator, population std),
+    rounded to float32 and clipped to ±Z_CLIP; one depth everywhere gives z = 0."""
+    d, _ = fill_holes(raw, source)
+    v = d.astype(np.float64).ravel()
+    n = float(v.size)
+    mean = np.cumsum(v)[-1] / n  # a left-to-right sum, not numpy's pairwise one
+    var = np.cumsum((v - mean) ** 2)[-1] / n
+    std = math.sqrt(var)
+    if not std > 1e-9:
+        return np.zeros(d.shape, dtype=np.float32)
+    z = ((d.astype(np.float64) - mean) / std).astype(np.float32)
+    return np.clip(z, np.float32(-Z_CLIP), np.float32(Z_CLIP)).astype(np.float32)

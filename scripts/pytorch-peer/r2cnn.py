@@ -42,6 +42,11 @@ BBOX_XFORM_CLIP = math.log(1000.0 / 16)
 
 BACKBONES = ("resnet18", "resnet34", "resnet50", "resnet101")
 
+# cornell_data::depth::InputKind: data.input -> channels of the network input (input.rs).
+INPUTS = {"rgb": 3, "rgd": 3, "rgbd": 4, "depth": 1}
+# cornell_data::depth::RGD_Z_RANGE: rgd maps z in [-3, 3] onto blue's [0, 1].
+RGD_Z_RANGE = 3.0
+
 
 @dataclass
 class R2cnnConfig:
@@ -49,6 +54,9 @@ class R2cnnConfig:
 
     # backbone/mod.rs ResNetC4Config
     backbone: str = "resnet50"  # ResNetDepth::torchvision_name
+    # data.input (InputKind): which channels conv1 reads; optional in the `model` metadata
+    # (files from before depth inputs were exported say nothing and are rgb).
+    input: str = "rgb"
     norm_groups: int = 0  # 0 = FrozenBatchNorm2d everywhere (the only kind the peer builds)
     trainable_layers: int = 2  # layer2 + layer3 train
     # anchors.rs
@@ -91,6 +99,13 @@ class R2cnnConfig:
     inclined_nms: bool = True
 
     @property
+    def in_channels(self):
+        """InputKind::channels: conv1's input channels."""
+        if self.input not in INPUTS:
+            raise ValueError(f"unknown input {self.input!r}: expected one of {', '.join(INPUTS)}")
+        return INPUTS[self.input]
+
+    @property
     def anchors_per_cell(self):
         return len(self.scales) * len(self.ratios)
 
@@ -100,16 +115,42 @@ class R2cnnConfig:
         return c4_channels(self.backbone)
 
 
-def images_to_tensor(images, device=None):
-    """uint8 [H, W, 3] arrays -> normalised float32 [N, 3, H, W] (input.rs; same f32 ops).
+def images_to_tensor(images, device=None, depths=None, input="rgb"):
+    """uint8 [H, W, 3] arrays (and, for a depth input, prepared float32 [H, W] depth `z`,
+    cornell_input.prepare_depth) -> float32 [N, C, H, W] as detector::input::input_tensor
+    does, with the same f32 operations:
+
+    | input | channels |
+    |---|---|
+    | rgb | R, G, B, each (v / 255 - mean) / std (ImageNet) |
+    | rgd | R, G, and blue <- (clamp(0.5 + z / 6, 0, 1) - mean_B) / std_B |
+    | rgbd | R, G, B, z |
+    | depth | z |
 
     Normalised on the host on purpose, then moved to `device` (default: stay on the CPU), so
     every device gets the very same input bits (a CUDA division by a scalar multiplies by
     its reciprocal, which can differ in the last place)."""
+    if input not in INPUTS:
+        raise ValueError(f"unknown input {input!r}: expected one of {', '.join(INPUTS)}")
     x = torch.from_numpy(np.stack(images)).permute(0, 3, 1, 2).float() / 255.0
     mean = torch.tensor(IMAGENET_MEAN, device="cpu").view(1, 3, 1, 1)
     std = torch.tensor(IMAGENET_STD, device="cpu").view(1, 3, 1, 1)
-    x = ((x - mean) / std).contiguous()
+    x = (x - mean) / std
+    if input != "rgb":
+        if depths is None or len(depths) != len(images):
+            raise ValueError(f"input {input!r} needs one prepared depth image per colour image")
+        z = np.stack([np.asarray(d, dtype=np.float32) for d in depths])
+        if z.shape != (x.shape[0], x.shape[2], x.shape[3]):
+            raise ValueError(f"depth images {list(z.shape[1:])} do not match the colour images {list(x.shape[2:])}")
+        z = torch.from_numpy(z).unsqueeze(1)
+        if input == "rgd":
+            blue = (torch.clamp(0.5 + z / (2.0 * RGD_Z_RANGE), 0.0, 1.0) - IMAGENET_MEAN[2]) / IMAGENET_STD[2]
+            x = torch.cat([x[:, :2], blue], 1)
+        elif input == "rgbd":
+            x = torch.cat([x, z], 1)
+        else:
+            x = z
+    x = x.contiguous()
     return x if device is None else x.to(device)
 
 
@@ -122,7 +163,7 @@ def c4_channels(backbone):
     return 256 if backbone in ("resnet18", "resnet34") else 1024
 
 
-def resnet_c4(trainable_layers=2, backbone="resnet50", norm_groups=0):
+def resnet_c4(trainable_layers=2, backbone="resnet50", norm_groups=0, in_channels=3):
     """torchvision ResNet-18/34/50/101 conv1 .. layer3 (stride 16; 256 channels for the
     basic-block nets, 1024 for the bottleneck ones), FrozenBatchNorm2d everywhere (eps 1e-5,
     as backbone::Norm). Convolutions get PyTorch's default init (kaiming-uniform, bound
@@ -132,7 +173,8 @@ def resnet_c4(trainable_layers=2, backbone="resnet50", norm_groups=0):
     Block layout as backbone/mod.rs: a downsample branch (1x1 conv + norm, torchvision's
     `downsample.0` / `.1`) where the stride or the channel count changes, so resnet18/34 have
     none in layer1 and resnet50/101 have one in layer1.0; bottlenecks carry the stride on the
-    3x3 conv2 (v1.5), as torchvision."""
+    3x3 conv2 (v1.5), as torchvision. conv1 reads `in_channels` (InputKind::channels; torchvision's
+    7x7 stride-2 conv without bias, its input channels changed)."""
     c4_channels(backbone)  # validates the name
     if norm_groups != 0:
         raise ValueError(
@@ -142,6 +184,8 @@ def resnet_c4(trainable_layers=2, backbone="resnet50", norm_groups=0):
     if not 0 <= trainable_layers <= 4:
         raise ValueError(f"trainable_layers is 0..=4, got {trainable_layers}")
     r = getattr(torchvision.models, backbone)(weights=None, norm_layer=FrozenBatchNorm2d)
+    if in_channels != 3:
+        r.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
     body = nn.Sequential(
         OrderedDict(
             conv1=r.conv1,
@@ -335,7 +379,9 @@ class R2cnn(nn.Module):
         super().__init__()
         self.cfg = cfg or R2cnnConfig()
         c4 = self.cfg.c4_channels
-        self.backbone = resnet_c4(self.cfg.trainable_layers, self.cfg.backbone, self.cfg.norm_groups)
+        self.backbone = resnet_c4(
+            self.cfg.trainable_layers, self.cfg.backbone, self.cfg.norm_groups, self.cfg.in_channels
+        )
         # torchvision's RPNHead: conv3x3 + ReLU, 1x1 cls_logits and bbox_pred, normal(0.01)
         # weights and zero biases, as rpn/mod.rs RpnHead::new.
         self.rpn_head = RPNHead(c4, self.cfg.anchors_per_cell)
@@ -437,7 +483,7 @@ class R2cnn(nn.Module):
 
     @torch.no_grad()
     def forward_infer(self, image):
-        """image [1, 3, H, W] -> list of (rect [5] float64, hbox [4], score), best first after
+        """image [1, C, H, W] (images_to_tensor) -> list of (rect [5] float64, hbox [4], score), best first after
         inclined NMS (model.rs forward_infer); the first is the single-grasp answer."""
         cfg = self.cfg
         n, _, img_h, img_w = image.shape
@@ -558,6 +604,8 @@ def config_from_json(d, where="model"):
     unknown = sorted(set(d) - set(names))
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)} (the peer's R2cnnConfig has no such field)")
+    if "input" not in d:  # written before depth networks were exported: colour
+        d = {**d, "input": "rgb"}
     missing = [k for k in names if k not in d]
     if missing:
         raise ValueError(f"{where}: missing key(s) {', '.join(missing)}")
@@ -601,6 +649,10 @@ def config_from_json(d, where="model"):
         elif k == "backbone":
             if v not in BACKBONES:
                 raise bad(k, f"one of {', '.join(BACKBONES)}")
+            kw[k] = v
+        elif k == "input":
+            if v not in INPUTS:
+                raise bad(k, f"one of {', '.join(INPUTS)}")
             kw[k] = v
         else:  # pragma: no cover - a new field needs a rule here
             raise ValueError(f"{where}: no reading rule for `{k}`")

@@ -20,6 +20,13 @@ torchvision, numpy and safetensors; no Rust; not part of the Rust CI).
   unpadded 512 path (cornell_input.test_transform) pixel for pixel.
 - check_export.py end to end against an expect file made from the peer itself: passes, and
   fails on a changed score, a changed count and a changed angle.
+- Depth inputs (rgd, rgbd, depth): conv1's input channels, the export round trip with
+  `input` in the metadata (a file without it is rgb, an unknown one is refused), the input
+  tensor's channels, the hole fill and standardisation (planted holes on a flat and a tilted
+  plane, every hole kind, a hand-computed layer order), nearest-neighbour rendering by hand
+  (an edge stays an edge), and check_export.py on an RGB-D network with the depth found
+  beside the image. Bit-for-bit agreement of the preparation with the Rust side is
+  python/tests' (`test_peer_depth_preparation_is_rusts`).
 """
 
 import json
@@ -42,6 +49,8 @@ import cornell_input
 from cornell_input import TestTransform
 from r2cnn import (
     EXPORT_FORMAT,
+    IMAGENET_MEAN,
+    IMAGENET_STD,
     R2cnn,
     R2cnnConfig,
     config_to_json,
@@ -53,6 +62,7 @@ from r2cnn import (
 
 DATA = os.path.normpath(os.path.join(HERE, "..", "..", "data", "cornell-synth", "01"))
 IMAGE = os.path.join(DATA, "pcd0100r.png")
+DEPTH = os.path.join(DATA, "pcd0100d.tiff")
 
 # configs/cpu-small.toml over the defaults (configs/README.md, model_config in
 # crates/detector/src/network.rs).
@@ -484,6 +494,146 @@ def check_export_end_to_end():
     assert r.returncode == 1 and "order of near-equal scores" in r.stdout, r.stdout
     r = run(expect, "--top", "5")
     assert r.returncode == 1 and "lists 3 grasps" in r.stdout, r.stdout
+
+
+@test
+def depth_inputs_build_and_round_trip():
+    for inp, c in (("rgd", 3), ("rgbd", 4), ("depth", 1)):
+        cfg = R2cnnConfig(**{**CPU_SMALL.__dict__, "input": inp})
+        m = seeded_model(cfg)
+        assert list(m.state_dict()["backbone.conv1.weight"].shape) == [64, c, 7, 7], inp
+        path = tmp(f"{inp}.safetensors")
+        save_exported(m, path, CPU_SMALL_TRANSFORM)
+        assert json.loads(read_safetensors_header(path)[0]["__metadata__"]["model"])["input"] == inp
+        loaded, got, _ = load_exported(path)
+        assert got == cfg and got.in_channels == c
+        assert torch.equal(loaded.state_dict()["backbone.conv1.weight"], m.state_dict()["backbone.conv1.weight"])
+    # A 4-channel file under a colour config: conv1's shape is named.
+    bad = rewrite(tmp("rgbd.safetensors"), tmp("rgbd-as-rgb.safetensors"), edit_meta=edit_model(lambda d: d.update(input="rgb")))
+    expect_error(bad, "backbone.conv1.weight: shape [64, 4, 7, 7], expected [64, 3, 7, 7]")
+    bad = rewrite(tmp("rgbd.safetensors"), tmp("rgbd-typo.safetensors"), edit_meta=edit_model(lambda d: d.update(input="rgb-d")))
+    expect_error(bad, "`input` must be one of rgb, rgd, rgbd, depth")
+    # Files written before depth inputs were exported have no `input`: they are colour.
+    old = rewrite(tmp("model.safetensors"), tmp("no-input.safetensors"), edit_meta=edit_model(lambda d: d.pop("input")))
+    assert load_exported(old)[1] == CPU_SMALL
+
+
+@test
+def input_tensor_channels():
+    rng = np.random.default_rng(3)
+    rgb = rng.integers(0, 256, (5, 6, 3), dtype=np.uint8)
+    z = rng.uniform(-5, 5, (5, 6)).astype(np.float32)
+    colour = images_to_tensor([rgb])[0]
+    for ch in range(3):  # (v / 255 - mean) / std in float32, as input.rs
+        want = (rgb[..., ch].astype(np.float32) / np.float32(255.0) - np.float32(IMAGENET_MEAN[ch])) / np.float32(IMAGENET_STD[ch])
+        assert np.array_equal(colour[ch].numpy(), want), ch
+    x = images_to_tensor([rgb], depths=[z], input="rgbd")[0]
+    assert x.shape == (4, 5, 6) and torch.equal(x[:3], colour) and np.array_equal(x[3].numpy(), z)
+    x = images_to_tensor([rgb], depths=[z], input="depth")[0]
+    assert x.shape == (1, 5, 6) and np.array_equal(x[0].numpy(), z)
+    x = images_to_tensor([rgb], depths=[z], input="rgd")[0]
+    blue = np.clip(np.float32(0.5) + z / np.float32(6.0), np.float32(0), np.float32(1))
+    want = (blue - np.float32(IMAGENET_MEAN[2])) / np.float32(IMAGENET_STD[2])
+    assert torch.equal(x[:2], colour[:2]) and np.array_equal(x[2].numpy(), want)
+    assert x[2].min() == (0 - IMAGENET_MEAN[2]) / np.float32(IMAGENET_STD[2])  # z < -3 is blue 0
+    for bad, needle in (({"input": "rgbd"}, "needs one prepared depth"), ({"input": "x"}, "unknown input")):
+        try:
+            images_to_tensor([rgb], **bad)
+        except ValueError as e:
+            assert needle in str(e), e
+        else:
+            raise AssertionError(bad)
+
+
+@test
+def depth_hole_fill_and_standardisation():
+    # A flat table at 0.7 m with a 5x4 hole of every hole kind: filled with 0.7 exactly.
+    d = np.full((12, 16), 0.7, dtype=np.float32)
+    d[3:7, 5:10] = [0.0, np.nan, -1.0, np.inf, -np.inf]
+    filled, n = cornell_input.fill_holes(d)
+    assert n == 20 and np.array_equal(filled, np.full_like(d, 0.7))
+    # A tilted plane: every filled value lies between the plane's values on the hole's border.
+    y, x = np.mgrid[0:12, 0:16]
+    d = (0.5 + 0.01 * x + 0.002 * y).astype(np.float32)
+    hole = (slice(2, 9), slice(3, 12))
+    lo, hi = d[1:10, 2:13].min(), d[1:10, 2:13].max()
+    d[hole] = 0.0
+    filled, n = cornell_input.fill_holes(d)
+    assert n == 63 and (filled[hole] >= lo).all() and (filled[hole] <= hi).all()
+    assert np.array_equal(filled[~cornell_input.is_hole(d)], d[~cornell_input.is_hole(d)])
+    # By hand: a 1x4 row [1, 0, 0, 4]. Layer 1: pixel 1 <- mean(1) = 1, pixel 2 <- mean(4) = 4
+    # (each reads only pixels known before its layer, so pixel 2 does not see pixel 1).
+    filled, _ = cornell_input.fill_holes(np.array([[1.0, 0.0, 0.0, 4.0]], dtype=np.float32))
+    assert filled.tolist() == [[1.0, 1.0, 4.0, 4.0]], filled
+    # A 3x3 hole in a 5x5 ring of known values: the corner takes the mean of its 5 known
+    # neighbours, the centre (layer 2) the mean of the 8 values of layer 1.
+    d = np.arange(25, dtype=np.float32).reshape(5, 5) + 1
+    d[1:4, 1:4] = 0
+    filled, _ = cornell_input.fill_holes(d)
+    assert filled[1, 1] == np.float32((1 + 2 + 3 + 6 + 11) / 5), filled[1, 1]
+    ring = [filled[1, 1], filled[1, 2], filled[1, 3], filled[2, 1], filled[2, 3], filled[3, 1], filled[3, 2], filled[3, 3]]
+    assert filled[2, 2] == np.float32(sum(float(v) for v in ring) / 8)
+    try:
+        cornell_input.fill_holes(np.zeros((3, 3), dtype=np.float32), "a.tiff")
+    except ValueError as e:
+        assert "a.tiff: has no valid depth" in str(e), e
+    else:
+        raise AssertionError("an all-hole image was filled")
+    # Standardised: mean 0, std 1, clipped at ±4; one depth everywhere is z = 0.
+    d = np.random.default_rng(1).normal(0.8, 0.05, (40, 50)).astype(np.float32)
+    z = cornell_input.prepare_depth(d)
+    assert z.dtype == np.float32 and abs(float(z.mean())) < 1e-6 and abs(float(z.std()) - 1.0) < 1e-6
+    d[0, 0] = 5.0  # a far outlier: z ≈ 44 before the clip
+    z = cornell_input.prepare_depth(d)
+    assert z[0, 0] == 4.0 and float(np.abs(z[1:]).max()) < 4.0
+    assert not cornell_input.prepare_depth(np.full((4, 4), 0.9, dtype=np.float32)).any()
+
+
+@test
+def depth_render_nearest_by_hand():
+    # A 6x4 depth image, crop 4 (columns 1..5), pad 1, out 3: the 6x6 canvas is shown at 1/2,
+    # output pixel (u, v) holds the canvas pixel at (2u + 1, 2v + 1) (centre (u + ½)·2).
+    z = np.arange(24, dtype=np.float32).reshape(4, 6)
+    t = cornell_input.PaperTransform(crop=4, pad=1, shift=(0, 0), rotation_deg=0.0, out_size=3)
+    out = t.render_depth(z)
+    want = np.zeros((3, 3), dtype=np.float32)
+    for v in range(3):
+        for u in range(3):
+            ci, cj = 2 * u + 1 - 1, 2 * v + 1 - 1  # canvas → crop (pad 1)
+            if 0 <= ci < 4 and 0 <= cj < 4:
+                want[v, u] = z[cj, 1 + ci]
+    assert np.array_equal(out, want), out
+    # A step edge through a 3x upscale and a rotation: only the two depths, never a blend.
+    z = np.where(np.arange(20)[None, :] < 9, np.float32(-1.5), np.float32(2.0)).repeat(20, 0).astype(np.float32)
+    out = cornell_input.PaperTransform(crop=20, pad=4, shift=(3, -2), rotation_deg=33.0, out_size=60).render_depth(z)
+    assert set(np.unique(out).tolist()) == {-1.5, 0.0, 2.0}
+
+
+@test
+def check_export_with_depth_end_to_end():
+    import check_export
+
+    cfg = R2cnnConfig(**{**CPU_SMALL.__dict__, "input": "rgbd"})
+    path = tmp("rgbd-e2e.safetensors")
+    save_exported(seeded_model(cfg), path, CPU_SMALL_TRANSFORM)
+    grasps, info = check_export.detect(path, IMAGE)
+    assert info["input"] == "rgbd" and info["depth"] == DEPTH and len(grasps) > 0, info
+    # The depth matters: the same network on a flat depth answers otherwise.
+    flat = tmp("flat.tiff")
+    from PIL import Image
+
+    Image.fromarray(np.full((480, 640), 0.8, dtype=np.float32), mode="F").save(flat)
+    other, _ = check_export.detect(path, IMAGE, depth_path=flat)
+    assert [g["score"] for g in other] != [g["score"] for g in grasps]
+    import shutil
+
+    shutil.copy(IMAGE, tmp("photo.png"))  # a name with no depth file beside it
+    try:
+        check_export.detect(path, tmp("photo.png"))
+    except ValueError as e:
+        assert "give --depth" in str(e), e
+    else:
+        raise AssertionError("no depth was found but none was asked for")
 
 
 def main():

@@ -148,6 +148,28 @@ impl Detector {
         image: &RgbImage,
         depth: Option<&DepthImage>,
     ) -> Result<Vec<Grasp>> {
+        let (x, forward) = self.network_input(image, depth)?;
+        let back = forward.inverse();
+        let dets = self.model.forward_infer(x);
+        Ok(dets
+            .into_iter()
+            .map(|g| Grasp {
+                rect: g.rect.transformed(&back),
+                hbox: map_box(&g.hbox, &back),
+                score: g.score,
+            })
+            .collect())
+    }
+
+    /// What the network reads for one image: the `[1, C, S, S]` tensor [`Self::detect_with_depth`]
+    /// runs it on (the test transform's output, ImageNet-normalised colour and the prepared
+    /// depth as [`crate::input`] lays them out), and the similarity from the image's pixels to
+    /// the tensor's. `depth` is the raw depth, as for `detect_with_depth`.
+    pub fn network_input(
+        &self,
+        image: &RgbImage,
+        depth: Option<&DepthImage>,
+    ) -> Result<(Tensor<4>, Similarity)> {
         let kind = self.input();
         let prepared = match (kind.uses_depth(), depth) {
             (false, _) => None,
@@ -160,7 +182,6 @@ impl Detector {
             self.transform
                 .transform()
                 .apply_with_depth(image, prepared.as_ref(), &[], &[])?;
-        let back = item.transform.inverse();
         let x = input_tensor(
             kind,
             &[InputImage {
@@ -169,15 +190,7 @@ impl Detector {
             }],
             &self.device,
         );
-        let dets = self.model.forward_infer(x);
-        Ok(dets
-            .into_iter()
-            .map(|g| Grasp {
-                rect: g.rect.transformed(&back),
-                hbox: map_box(&g.hbox, &back),
-                score: g.score,
-            })
-            .collect())
+        Ok((x, item.transform))
     }
 
     /// What the network reads (`data.input` of its config).

@@ -6,7 +6,8 @@
 //!   `backbone.layer1.0.downsample.0.weight`, `rpn_head.conv.0.0.weight`, …), Linear weights
 //!   in torch's `[out, in]` layout;
 //! - `__metadata__`: `format` ([`EXPORT_FORMAT`]), `writer`, `model` (JSON, the peer's
-//!   `R2cnnConfig` fields plus `backbone` and `norm_groups`), `transform` (JSON, the test
+//!   `R2cnnConfig` fields plus `backbone`, `norm_groups` and `input`, the `data.input` conv1
+//!   reads: `rgb`, `rgd`, `rgbd` or `depth`), `transform` (JSON, the test
 //!   transform: `crop`, `pad`, `out_size`, `fill`), `config_toml` (the whole run config) and,
 //!   for a trained network, `source`, `epoch` and `global_step`.
 //!
@@ -19,6 +20,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, SafetensorsStore};
+use cornell_data::depth::InputKind;
 use r2cnn_model::R2cnnConfig;
 use r2cnn_model::box_coder::{AxisBoxCoder, RotatedBoxCoder};
 use serde_json::json;
@@ -35,11 +37,14 @@ const TORCH_NAMES: [(&str, &str); 3] = [
     (r"^rpn_head\.conv\.", "rpn_head.conv.0.0."),
 ];
 
-/// The network config in the peer's field names (`R2cnnConfig` in `scripts/pytorch-peer/r2cnn.py`).
-pub fn peer_model_json(net: &R2cnnConfig) -> serde_json::Value {
+/// The network config in the peer's field names (`R2cnnConfig` in `scripts/pytorch-peer/r2cnn.py`),
+/// with `input`, what the network reads (the peer builds the same input tensor from the image
+/// and its depth: `cornell_input.prepare_depth`, `r2cnn.images_to_tensor`).
+pub fn peer_model_json(net: &R2cnnConfig, input: InputKind) -> serde_json::Value {
     let (rpn, roi) = (&net.rpn, &net.roi_heads);
     json!({
         "backbone": net.backbone.depth.torchvision_name(),
+        "input": input.name(),
         "norm_groups": net.backbone.norm_groups,
         "trainable_layers": net.backbone.trainable_layers,
         "scales": net.anchors.scales,
@@ -81,12 +86,6 @@ pub fn peer_model_json(net: &R2cnnConfig) -> serde_json::Value {
 /// Writes `detector`'s network to `out` (atomically: a file already there is replaced only
 /// once the new one is complete). Returns the number of tensors written.
 pub fn export_safetensors(detector: &Detector, out: &Path) -> Result<usize> {
-    let input = detector.input();
-    if input.uses_depth() {
-        anyhow::bail!(
-            "this network reads data.input = \"{input}\"; the PyTorch peer builds colour (rgb) networks only, so there is no export for it yet"
-        );
-    }
     let model = detector.model();
     let t = detector.transform();
     let mut store = SafetensorsStore::from_file(out)
@@ -98,7 +97,10 @@ pub fn export_safetensors(detector: &Detector, out: &Path) -> Result<usize> {
             "writer",
             format!("r2grasp {} eval export", env!("CARGO_PKG_VERSION")),
         )
-        .metadata("model", peer_model_json(&model.config).to_string())
+        .metadata(
+            "model",
+            peer_model_json(&model.config, detector.input()).to_string(),
+        )
         .metadata(
             "transform",
             json!({"crop": t.crop, "pad": t.pad, "out_size": t.out_size, "fill": t.fill})
