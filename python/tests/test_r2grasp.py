@@ -219,7 +219,7 @@ def test_prepare_depth_is_the_peers_bit_for_bit():
         r2grasp.prepare_depth(np.zeros((4, 4), dtype=np.float32))
 
 
-def test_network_input_is_the_peers(rgbd_run, det):
+def test_network_input_is_the_peers(rgbd_run, det, tmp_path):
     # What the network reads, channel by channel: the colour as the test transform renders it
     # and ImageNet-normalised (as detect runs it), the depth prepared and rendered by nearest
     # neighbour; the peer's depth rendering (cornell_input.PaperTransform.render_depth) gives
@@ -239,6 +239,12 @@ def test_network_input_is_the_peers(rgbd_run, det):
     mean, std = np.float32([0.485, 0.456, 0.406]), np.float32([0.229, 0.224, 0.225])
     for ch in range(3):
         assert np.array_equal(colour[ch], (shown[..., ch] - mean[ch]) / std[ch]), ch
+    # Exported with what it reads (scripts/pytorch-peer builds conv1 from it).
+    out = tmp_path / "rgbd.safetensors"
+    d.export(out)
+    header, _ = read_safetensors(out)
+    assert json.loads(header["__metadata__"]["model"])["input"] == "rgbd"
+    assert header["backbone.conv1.weight"]["shape"] == [64, 4, 7, 7]
     with pytest.raises(r2grasp.R2graspError, match="pass the image.s depth"):
         d.network_input(rgb)
     with pytest.raises(r2grasp.R2graspError, match="takes RGB input"):
