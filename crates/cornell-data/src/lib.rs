@@ -52,30 +52,3 @@ pub fn embedded_dataset_dir() -> std::path::PathBuf {
             .join(EMBEDDED_DATASET)
     }
 }
-
-/// The real Cornell sample for tests: `$CORNELL_SAMPLE` (relative paths are taken from the
-/// workspace root), or `None` with a printed reason when it is unset, so the caller can skip.
-///
-/// # Panics
-/// When the variable is set but is not a directory: a CI that asked for real data must not
-/// silently skip it.
-pub fn cornell_sample_from_env() -> Option<std::path::PathBuf> {
-    let Some(value) = std::env::var_os("CORNELL_SAMPLE") else {
-        eprintln!("skipping: CORNELL_SAMPLE is not set (CI sets it to ../shared/cornell-sample)");
-        return None;
-    };
-    let path = std::path::PathBuf::from(value);
-    let path = if path.is_relative() {
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../..")
-            .join(path)
-    } else {
-        path
-    };
-    assert!(
-        path.is_dir(),
-        "CORNELL_SAMPLE={} is not a directory",
-        path.display()
-    );
-    Some(path)
-}

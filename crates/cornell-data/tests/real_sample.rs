@@ -1,5 +1,7 @@
 //! The parser and pipeline on real Cornell data: `$CORNELL_SAMPLE` (50 images, pcd0100–0149,
-//! as published, CI points it at ../shared/cornell-sample). Skips with a message when unset.
+//! as published, CI points it at ../shared/cornell-sample). When it is unset every test here is
+//! reported `ignored` with the reason (under `CI=true` it fails instead): the test-support
+//! harness.
 //!
 //! Expected counts come from `scripts/count-cornell-labels $CORNELL_SAMPLE`, which counts with
 //! find/awk, independently of this code: 50 images, 233 positive and 145 negative rectangles,
@@ -7,17 +9,26 @@
 
 use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
 use cornell_data::split::{Folds, SplitConfig, SplitKind};
-use cornell_data::{GraspDataset, ImageId, Layout, OpenOptions, cornell_sample_from_env};
+use cornell_data::{GraspDataset, ImageId, Layout, OpenOptions};
 use grasp_geom::{GraspRect, rotated_iou};
+use test_support::{Outcome, Skip};
 
-fn open() -> Option<GraspDataset> {
-    let dir = cornell_sample_from_env()?;
-    Some(GraspDataset::open(&dir, &OpenOptions::default()).expect("the real sample opens"))
+test_support::harness!(
+    counts_match_the_files,
+    rectangle_fit_reproduces_the_labelled_corners,
+    depth_images_decode_as_metres,
+    pipeline_keeps_real_grasps_on_content,
+    folds_on_the_real_sample,
+    real_depth_images_prepare_for_the_network,
+);
+
+fn open() -> Result<GraspDataset, Skip> {
+    let dir = test_support::cornell_sample()?;
+    Ok(GraspDataset::open(&dir, &OpenOptions::default()).expect("the real sample opens"))
 }
 
-#[test]
-fn counts_match_the_files() {
-    let Some(ds) = open() else { return };
+fn counts_match_the_files() -> Outcome {
+    let ds = open()?;
     let s = ds.stats();
     assert_eq!(s.images, 50);
     assert_eq!(s.positives, 233);
@@ -41,11 +52,11 @@ fn counts_match_the_files() {
     // pcd0100: 16 lines in cpos, 12 in cneg (wc -l).
     let first = ds.get(ImageId(100)).unwrap();
     assert_eq!((first.positives.len(), first.negatives.len()), (4, 3));
+    Ok(())
 }
 
-#[test]
-fn rectangle_fit_reproduces_the_labelled_corners() {
-    let Some(ds) = open() else { return };
+fn rectangle_fit_reproduces_the_labelled_corners() -> Outcome {
+    let ds = open()?;
     let (mut ccw, mut cw, mut worst) = (0, 0, 0.0f64);
     for s in ds.samples() {
         let file = cornell_data::rect_file::read_rect_file(&s.files.labels).unwrap();
@@ -74,11 +85,11 @@ fn rectangle_fit_reproduces_the_labelled_corners() {
     // Real files mix both windings (pcd0100–0199: 349 counter-clockwise, 124 clockwise).
     assert!(ccw > 0 && cw > 0, "ccw {ccw} cw {cw}");
     assert!(worst < 2.0, "worst corner deviation {worst} px");
+    Ok(())
 }
 
-#[test]
-fn depth_images_decode_as_metres() {
-    let Some(ds) = open() else { return };
+fn depth_images_decode_as_metres() -> Outcome {
+    let ds = open()?;
     let s = ds.get(ImageId(100)).unwrap();
     let depth = s.load_depth().unwrap().expect("pcd0100d.tiff exists");
     assert_eq!((depth.width, depth.height), (640, 480));
@@ -92,7 +103,7 @@ fn depth_images_decode_as_metres() {
     finite.sort_by(|a, b| a.partial_cmp(b).unwrap());
     let median = finite[finite.len() / 2];
     // A table about half a metre to two metres from the Kinect.
-    assert!((0.1..5.0).contains(&median), "median depth {median} m");
+    assert!((0.5..2.0).contains(&median), "median depth {median} m");
     assert!(
         ds.get(ImageId(120))
             .unwrap()
@@ -100,11 +111,11 @@ fn depth_images_decode_as_metres() {
             .unwrap()
             .is_none()
     );
+    Ok(())
 }
 
-#[test]
-fn pipeline_keeps_real_grasps_on_content() {
-    let Some(ds) = open() else { return };
+fn pipeline_keeps_real_grasps_on_content() -> Outcome {
+    let ds = open()?;
     let aug = TrainAugment::default();
     let (mut kept, mut total, mut empty_copies) = (0, 0, 0);
     for s in ds.samples().iter().take(10) {
@@ -146,11 +157,11 @@ fn pipeline_keeps_real_grasps_on_content() {
     }
     assert_eq!(empty_copies, 0);
     assert!(kept as f64 >= 0.9 * total as f64, "kept {kept} of {total}");
+    Ok(())
 }
 
-#[test]
-fn folds_on_the_real_sample() {
-    let Some(ds) = open() else { return };
+fn folds_on_the_real_sample() -> Outcome {
+    let ds = open()?;
     let ids = ds.ids();
     let image = Folds::new(
         &ids,
@@ -178,15 +189,16 @@ fn folds_on_the_real_sample() {
         object.test_ids(1).unwrap(),
         (100..110).map(ImageId).collect::<Vec<_>>()
     );
+    Ok(())
 }
 
 /// The 10 real depth images (GG-CNN's `pcdNNNNd.tiff`: float32 metres on the 640x480 grid):
-/// they decode, hold plausible table-top distances (the Cornell rig sees its table at roughly
-/// well under 5 m and above 0.1 m: metres, not millimetres), and prepare into a finite standardised image (holes filled, |z| <= 4) of the
+/// they decode, hold the rig's table-top distances (the Kinect sees its table half a metre to
+/// two metres away: metres, not millimetres; the sample's medians are 1.20 m, numpy over
+/// the TIFFs), and prepare into a finite standardised image (holes filled, |z| <= 4) of the
 /// colour image's size, which the augmentation takes.
-#[test]
-fn real_depth_images_prepare_for_the_network() {
-    let Some(ds) = open() else { return };
+fn real_depth_images_prepare_for_the_network() -> Outcome {
+    let ds = open()?;
     let mut seen = 0;
     for s in ds.samples().iter().filter(|s| s.files.depth.is_some()) {
         let path = s.files.depth.clone().unwrap();
@@ -214,7 +226,7 @@ fn real_depth_images_prepare_for_the_network() {
             v[v.len() / 2]
         };
         assert!(
-            (0.1..5.0).contains(&median),
+            (0.5..2.0).contains(&median),
             "{}: median depth {median} m",
             path.display()
         );
@@ -239,4 +251,5 @@ fn real_depth_images_prepare_for_the_network() {
         seen += 1;
     }
     assert_eq!(seen, 10);
+    Ok(())
 }

@@ -1,11 +1,21 @@
 //! Scoring predictions against real labels: the real Cornell sample (CORNELL_SAMPLE) and the
 //! embedded synthetic set. Expected values come from the labels themselves (a ground-truth
 //! rectangle is a perfect prediction) and from exact geometry (a rectangle shifted along its
-//! opening axis by s has IoU (w − s)/(w + s) with the original).
+//! opening axis by s has IoU (w − s)/(w + s) with the original). The real-sample tests are
+//! reported `ignored` with the reason when `CORNELL_SAMPLE` is unset, and fail under `CI=true`
+//! (the test-support harness).
 
-use cornell_data::{GraspDataset, OpenOptions, cornell_sample_from_env, embedded_dataset_dir};
+use cornell_data::{GraspDataset, OpenOptions, embedded_dataset_dir};
 use eval::predictions::{ImagePredictions, PredictedGrasp, Predictions};
 use eval::score::{ImageStatus, Protocol, Scope, ScoreError, protocols_table, score};
+use test_support::Outcome;
+
+test_support::harness!(
+    ground_truth_scores_100_percent_on_the_real_sample,
+    shifted_predictions_follow_exact_geometry_on_the_real_sample,
+    missing_and_empty_entries_count_as_wrong_and_unknown_ids_are_errors,
+    protocol_variants_disagree_where_they_should,
+);
 
 fn open(dir: &std::path::Path) -> GraspDataset {
     GraspDataset::open(dir, &OpenOptions::default()).unwrap()
@@ -26,11 +36,8 @@ fn from_first_gt(ds: &GraspDataset, f: impl Fn(PredictedGrasp) -> PredictedGrasp
     }
 }
 
-#[test]
-fn ground_truth_scores_100_percent_on_the_real_sample() {
-    let Some(dir) = cornell_sample_from_env() else {
-        return;
-    };
+fn ground_truth_scores_100_percent_on_the_real_sample() -> Outcome {
+    let dir = test_support::cornell_sample()?;
     let ds = open(&dir);
     let p = from_first_gt(&ds, |g| g);
     let r = score(&ds, &Scope::All, &p, "p.json", &Protocol::paper()).unwrap();
@@ -47,13 +54,11 @@ fn ground_truth_scores_100_percent_on_the_real_sample() {
         let r = score(&ds, &Scope::All, &p, "p.json", &proto).unwrap();
         assert_eq!(r.correct, 50, "{}", proto.name);
     }
+    Ok(())
 }
 
-#[test]
-fn shifted_predictions_follow_exact_geometry_on_the_real_sample() {
-    let Some(dir) = cornell_sample_from_env() else {
-        return;
-    };
+fn shifted_predictions_follow_exact_geometry_on_the_real_sample() -> Outcome {
+    let dir = test_support::cornell_sample()?;
     let ds = open(&dir);
     // Shift each first positive along its opening axis by 0.7·w: IoU with it is
     // 0.3/1.7 = 0.176 < 0.25, so it alone no longer makes the image correct.
@@ -100,9 +105,9 @@ fn shifted_predictions_follow_exact_geometry_on_the_real_sample() {
         r.correct < 50,
         "some images have no other overlapping grasp"
     );
+    Ok(())
 }
 
-#[test]
 fn missing_and_empty_entries_count_as_wrong_and_unknown_ids_are_errors() {
     let ds = open(&embedded_dataset_dir());
     let mut p = from_first_gt(&ds, |g| g);
@@ -133,7 +138,6 @@ fn missing_and_empty_entries_count_as_wrong_and_unknown_ids_are_errors() {
     );
 }
 
-#[test]
 fn protocol_variants_disagree_where_they_should() {
     let ds = open(&embedded_dataset_dir());
     // Turned by 20°: wrong for Chu's 10° check, and for the paper only when the rotation

@@ -9,7 +9,7 @@ use burn::module::{ModuleVisitor, Param};
 use burn::prelude::*;
 use common::{grasps, pattern_input, small_config};
 use cornell_data::augment::TestTransform;
-use cornell_data::{GraspDataset, ImageId, OpenOptions, cornell_sample_from_env};
+use cornell_data::{GraspDataset, ImageId, OpenOptions};
 use grasp_geom::GraspRect;
 use grasp_geom::rng::SplitMix64;
 use r2cnn_model::input::images_to_tensor;
@@ -86,10 +86,9 @@ fn gradients_reach_trainable_parameters_and_no_frozen_one() {
 }
 
 fn cornell_image() -> (image::RgbImage, Vec<GraspRect>) {
-    let dir = cornell_sample_from_env().unwrap_or_else(|| {
-        eprintln!("using the embedded synthetic image instead");
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/cornell-synth")
-    });
+    let dir = test_support::cornell_sample_or(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/cornell-synth"),
+    );
     let ds = GraspDataset::open(&dir, &OpenOptions::default()).unwrap();
     let s = ds.get(ImageId(100)).unwrap();
     let out = TestTransform::default()
@@ -122,7 +121,13 @@ fn full_forward_backward_and_inference_on_a_512_cornell_image() {
 
     let eval = model.valid();
     let dets = eval.forward_infer(images_to_tensor(&[&img], &Device::flex()));
-    assert!(dets.len() <= 100);
+    // A seeded random head scores its proposals near 0.5, above the 0.05 threshold: the
+    // checks below see grasps (they would hold on an empty list).
+    assert!(
+        !dets.is_empty() && dets.len() <= 100,
+        "{} detections",
+        dets.len()
+    );
     for w in dets.windows(2) {
         assert!(w[0].score >= w[1].score);
     }

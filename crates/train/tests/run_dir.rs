@@ -2,8 +2,9 @@
 //! on a finished run, two trainings on one directory, a run killed mid-step, a disk that fills
 //! up, a disk remounted read-only, a metrics log cut mid-line. Nothing is lost in any of them.
 //!
-//! The disk tests mount a small tmpfs (root, as in CI); where mounting is not permitted they
-//! say so on stderr and skip.
+//! The disk test mounts a small tmpfs (root, as in CI); where mounting is not permitted it is
+//! reported `ignored` with mount's answer, and under `CI=true` it fails (the test-support
+//! harness).
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -11,6 +12,14 @@ use std::time::{Duration, Instant};
 
 use detector::checkpoint::Checkpoint;
 use detector::network::checkpoint_weights;
+use test_support::{Outcome, Skip};
+
+test_support::harness!(
+    a_finished_run_is_never_replaced_and_restart_moves_it_aside,
+    one_writer_per_directory_readers_welcome_and_a_killed_run_resumes,
+    a_metrics_log_cut_mid_line_is_repaired_on_resume,
+    a_full_disk_and_a_read_only_disk_stop_the_run_and_lose_nothing,
+);
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -49,7 +58,6 @@ fn bytes(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-#[test]
 fn a_finished_run_is_never_replaced_and_restart_moves_it_aside() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
@@ -123,7 +131,6 @@ fn reference_weights(steps: usize) -> Vec<f32> {
     checkpoint_weights(&dir.join("last.ckpt")).unwrap().0
 }
 
-#[test]
 fn one_writer_per_directory_readers_welcome_and_a_killed_run_resumes() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
@@ -165,7 +172,6 @@ fn one_writer_per_directory_readers_welcome_and_a_killed_run_resumes() {
     );
 }
 
-#[test]
 fn a_metrics_log_cut_mid_line_is_repaired_on_resume() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
@@ -195,15 +201,23 @@ fn a_metrics_log_cut_mid_line_is_repaired_on_resume() {
 struct Tmpfs(PathBuf);
 
 impl Tmpfs {
-    fn mount(at: &Path, size: &str) -> Option<Tmpfs> {
+    /// The mounted tmpfs, or a [`Skip`] with mount's answer (it needs root).
+    fn mount(at: &Path, size: &str) -> Result<Tmpfs, Skip> {
         std::fs::create_dir_all(at).unwrap();
-        let ok = Command::new("mount")
+        let out = Command::new("mount")
             .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
             .arg(at)
-            .stderr(Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success());
-        ok.then(|| Tmpfs(at.to_path_buf()))
+            .output();
+        match out {
+            Ok(o) if o.status.success() => Ok(Tmpfs(at.to_path_buf())),
+            Ok(o) => Err(Skip::new(format!(
+                "cannot mount a tmpfs here (needs root), so no disk-full test: mount said {:?}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            ))),
+            Err(e) => Err(Skip::new(format!(
+                "cannot mount a tmpfs here (needs root), so no disk-full test: mount: {e}"
+            ))),
+        }
     }
 
     fn remount(&self, options: &str) {
@@ -222,13 +236,9 @@ impl Drop for Tmpfs {
     }
 }
 
-#[test]
-fn a_full_disk_and_a_read_only_disk_stop_the_run_and_lose_nothing() {
+fn a_full_disk_and_a_read_only_disk_stop_the_run_and_lose_nothing() -> Outcome {
     let tmp = tempfile::tempdir().unwrap();
-    let Some(disk) = Tmpfs::mount(&tmp.path().join("disk"), "64m") else {
-        eprintln!("skipped: cannot mount a tmpfs here (needs root), so no disk-full test");
-        return;
-    };
+    let disk = Tmpfs::mount(&tmp.path().join("disk"), "64m")?;
     let steps = 8;
     let sets = [
         &format!("run.max_steps={steps}")[..],
@@ -298,4 +308,5 @@ fn a_full_disk_and_a_read_only_disk_stop_the_run_and_lose_nothing() {
         checkpoint_weights(&dir.join("last.ckpt")).unwrap().0,
         reference
     );
+    Ok(())
 }
