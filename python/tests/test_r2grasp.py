@@ -56,6 +56,9 @@ def cli_detect(run_dir, image, top):
 
 
 def assert_same_grasps(ours, theirs):
+    # Two empty lists would agree: the smoke network (seeded, one step) gives grasps on the
+    # embedded image, and a comparison must compare some.
+    assert ours, "no grasps to compare"
     assert len(ours) == len(theirs)
     for a, b in zip(ours, theirs):
         assert set(a) == {"x", "y", "w", "h", "angle_deg", "score"}
@@ -69,7 +72,8 @@ def test_detect_matches_eval_detect(det, run_dir):
     assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
     ours = det.detect(rgb, top=5)
     cli = cli_detect(run_dir, IMAGE, 5)
-    assert len(ours) == min(5, cli["detections"])
+    # The seeded one-step network keeps more than five grasps above the score threshold.
+    assert cli["detections"] > 5 and len(ours) == 5
     assert_same_grasps(ours, cli["grasps"])
     assert det.detect(rgb) == ours[:1]
     assert len(det.detect(rgb, top=None)) == cli["detections"]
@@ -79,6 +83,7 @@ def test_detect_matches_eval_detect(det, run_dir):
 def test_any_strides_and_threads_give_the_same_answer(det):
     rgb = r2grasp.read_image(IMAGE)
     want = det.detect(rgb, top=3)
+    assert len(want) == 3
     # A Fortran-ordered copy and a BGR view flipped back: not C-contiguous, same pixels.
     assert det.detect(np.asfortranarray(rgb), top=3) == want
     bgr = rgb[:, :, ::-1]
@@ -198,9 +203,12 @@ def depth_files():
     files = sorted((ROOT / "data" / "cornell-synth").glob("*/pcd*d.tiff"))[:6]
     sample = os.environ.get("CORNELL_SAMPLE")
     if sample:
-        real = sorted(Path(sample).rglob("pcd*d.tiff"))
+        real = sorted((ROOT / sample).rglob("pcd*d.tiff"))
         assert real, f"CORNELL_SAMPLE={sample} has no depth images"
         files += real
+    elif os.environ.get("CI") == "true":
+        # As in the Rust tests: CI must not pass without the real data it was meant to test.
+        pytest.fail("CORNELL_SAMPLE is not set; CI=true requires the real sample")
     return files
 
 
