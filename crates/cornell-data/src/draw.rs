@@ -133,8 +133,40 @@ mod tests {
 
     #[test]
     fn drawing_off_the_image_is_clipped_not_a_panic() {
+        // Wholly outside (corners at x < -100, y > 190): no pixel changes.
         let mut img = RgbImage::new(20, 20);
         let r = GraspRect::from_degrees(-50.0, 300.0, 400.0, 90.0, 33.0).unwrap();
         draw_grasp(&mut img, &r, NEGATIVE);
+        assert!(img.pixels().all(|p| p.0 == [0, 0, 0]));
+
+        // Half outside: θ = 0 at (0, 10), 20 x 10, so the corners are (-10, 5), (10, 5),
+        // (10, 15), (-10, 15). The opening edges y = 5 and y = 15 run in from the left border,
+        // the jaw x = 10 lies inside, the jaw x = -10 is cut off. Thickness 2: pixels whose
+        // centre is within 0.5 px of a line get its colour exactly (coverage 1.5 - distance),
+        // and those 1.5 px or more away stay black.
+        let mut img = RgbImage::new(20, 20);
+        let r = GraspRect::from_degrees(0.0, 10.0, 20.0, 10.0, 0.0).unwrap();
+        draw_grasp(&mut img, &r, POSITIVE);
+        for x in 0..10 {
+            for y in [4, 5, 14, 15] {
+                assert_eq!(img.get_pixel(x, y).0, POSITIVE.opening, "({x}, {y})");
+            }
+        }
+        for y in 6..14 {
+            for x in [9, 10] {
+                assert_eq!(img.get_pixel(x, y).0, POSITIVE.jaw, "({x}, {y})");
+            }
+            // Inside the rectangle, beside the cut-off jaw, and right of the inner one.
+            for x in (0..8).chain(12..20) {
+                assert_eq!(img.get_pixel(x, y).0, [0, 0, 0], "({x}, {y})");
+            }
+        }
+        for y in (0..3).chain(17..20) {
+            assert!(
+                (0..20).all(|x| img.get_pixel(x, y).0 == [0, 0, 0]),
+                "row {y}"
+            );
+        }
+        assert!((12..20).all(|x| img.get_pixel(x, 4).0 == [0, 0, 0]));
     }
 }

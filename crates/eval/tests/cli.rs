@@ -125,7 +125,9 @@ fn run_detect_gallery_and_plot_on_a_trained_run() {
     ]);
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert!(v["grasps"].as_array().unwrap().len() <= 3);
+    // The seeded one-step network keeps more grasps than asked for above the score threshold,
+    // so `--top 3` gives three (the comparisons below would hold on empty output otherwise).
+    assert_eq!(v["grasps"].as_array().unwrap().len(), 3, "{v}");
     assert_eq!(image::image_dimensions(&overlay).unwrap(), (640, 480));
 
     // Batch detection: a folder (recursive) and a JPEG file given as such, one predictions
@@ -155,7 +157,7 @@ fn run_detect_gallery_and_plot_on_a_trained_run() {
     let mut want: Vec<String> = (100..140).map(|n| format!("pcd0{n}")).collect();
     want.push("camera_frame".into());
     assert_eq!(ids, want);
-    assert!(b.images.iter().all(|i| i.grasps.len() <= 1));
+    assert!(b.images.iter().all(|i| i.grasps.len() == 1));
     for id in &ids {
         assert_eq!(
             image::image_dimensions(overlays.join(format!("{id}.png"))).unwrap(),
@@ -163,8 +165,8 @@ fn run_detect_gallery_and_plot_on_a_trained_run() {
         );
     }
     // The same network on the same image gives the same top grasp alone or in a batch.
-    let single = v["grasps"][0]["score"].as_f64();
-    assert_eq!(b.images[0].grasps.first().map(|g| g.score), single);
+    let single = v["grasps"][0]["score"].as_f64().unwrap();
+    assert_eq!(b.images[0].grasps[0].score, single);
     // The Cornell ids score (the JPEG's id is not in the dataset: an error naming it).
     let cornell_only = dir.path().join("cornell.json");
     eval::predictions::Predictions {

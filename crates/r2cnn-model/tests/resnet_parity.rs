@@ -279,6 +279,7 @@ fn four_and_one_channel_inputs_keep_torchvision_parity() {
         for k in 0..49 {
             let c = |ch: usize| w3[(o * 3 + ch) * 49 + k];
             assert_eq!(w4[(o * 4) * 49 + k], c(0));
+            assert_eq!(w4[(o * 4 + 1) * 49 + k], c(1));
             assert_eq!(w4[(o * 4 + 2) * 49 + k], c(2));
             let mean = (c(0) + c(1) + c(2)) / 3.0;
             assert!((w4[(o * 4 + 3) * 49 + k] - mean).abs() <= 1e-6 * mean.abs().max(1e-3));
@@ -307,6 +308,36 @@ fn four_and_one_channel_inputs_keep_torchvision_parity() {
         .unwrap();
     let e = rel_linf(&y4, &r.output);
     assert!(e < 1e-4, "rgbd vs torchvision: {e}");
+    // A depth channel that is not zero: conv1 has no bias and its depth filter is the mean of
+    // the RGB filters, so (r, g, b, d) gives what the 3-channel network gives for
+    // (r + d/3, g + d/3, b + d/3). The depth here is the input's red plane flipped
+    // (different from every colour plane), so a wrongly wired channel shows.
+    let depth_plane = |i: usize| -> Vec<f32> {
+        let mut p = x[i * 3 * plane..i * 3 * plane + plane].to_vec();
+        p.reverse();
+        p
+    };
+    let (mut x4, mut shifted) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let z = depth_plane(i);
+        x4.extend_from_slice(&x[i * 3 * plane..(i + 1) * 3 * plane]);
+        x4.extend_from_slice(&z);
+        for ch in 0..3 {
+            let colour = &x[(i * 3 + ch) * plane..(i * 3 + ch + 1) * plane];
+            shifted.extend(colour.iter().zip(&z).map(|(v, d)| v + d / 3.0));
+        }
+    }
+    let forward = |b: &r2cnn_model::ResNetC4, data: Vec<f32>, channels: usize| -> Vec<f32> {
+        b.forward(Tensor::from_data(
+            TensorData::new(data, [n, channels, h, wd]),
+            &device,
+        ))
+        .into_data()
+        .try_to_vec()
+        .unwrap()
+    };
+    let e = rel_linf(&forward(&rgbd, x4, 4), &forward(&rgb, shifted, 3));
+    assert!(e < 1e-4, "rgbd with depth vs rgb with depth/3 added: {e}");
     // Depth alone against the 3-channel network on the grey image.
     let d: Vec<f32> = (0..n)
         .flat_map(|i| x[i * 3 * plane..i * 3 * plane + plane].to_vec())

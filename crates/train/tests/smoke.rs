@@ -318,7 +318,10 @@ fn every_input_kind_trains_and_detects_on_the_embedded_data() {
         let det = Detector::load(dir.path(), Which::Last, None).unwrap();
         assert_eq!(det.input(), kind);
         let grasps = det.detect_with_depth(&image, Some(&depth)).unwrap();
-        assert!(grasps.iter().all(|g| g.score.is_finite()), "{kind}");
+        assert!(
+            !grasps.is_empty() && grasps.iter().all(|g| g.score.is_finite()),
+            "{kind}: {grasps:?}"
+        );
         if kind.uses_depth() {
             let e = format!("{:#}", det.detect(&image).unwrap_err());
             assert!(e.contains(&format!("data.input = \"{kind}\"")), "{e}");

@@ -32,7 +32,9 @@ pub fn correct_count(out: &str) -> String {
 }
 
 /// What `eval detect --image IMAGE --top N` prints for a run, as JSON: the reference the
-/// service and the Python package are compared with.
+/// service is compared with. It holds exactly `top` grasps (the seeded one-step smoke
+/// networks keep more than that above the score threshold), so that a comparison with it
+/// never holds on two empty lists.
 pub fn detect_reference(run: &Path, image: &Path, top: usize) -> serde_json::Value {
     let (ok, out, err) = eval(&[
         "detect",
@@ -44,7 +46,13 @@ pub fn detect_reference(run: &Path, image: &Path, top: usize) -> serde_json::Val
         &top.to_string(),
     ]);
     assert!(ok, "{err}");
-    serde_json::from_str(&out).unwrap()
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(
+        v["grasps"].as_array().map(Vec::len),
+        Some(top),
+        "the reference has grasps to compare: {v}"
+    );
+    v
 }
 
 /// A one-step run of the CI smoke network (object-wise fold 2).
