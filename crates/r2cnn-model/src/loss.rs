@@ -23,6 +23,20 @@ pub struct Losses {
     pub hbox: Tensor<1>,
     /// Inclined rectangle regression of the RoI head, weighted by λ3.
     pub rbox: Tensor<1>,
+    /// The RoI head's sampled proposals, grasp ones and all: `hbox` and `rbox` sum over the
+    /// grasp ones and divide by all, so their value per grasp proposal is
+    /// `value · sampled / grasps` (what a learning curve compares across steps; detectron2
+    /// logs the same count as `num_fg_samples`).
+    pub roi_samples: RoiSamples,
+}
+
+/// How many proposals the RoI head's loss sampled in a step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RoiSamples {
+    /// Matched to a grasp (the regression terms' rows).
+    pub grasps: usize,
+    /// All sampled, grasp and background (the terms' divisor).
+    pub sampled: usize,
 }
 
 impl Losses {

@@ -171,6 +171,7 @@ impl R2cnn {
             roi_t.push(roi_targets(&proposals, gts, &cfg.roi_heads, &rotated, rng));
         }
         let (rpn_cls, rpn_reg) = rpn_loss(rpn, &rpn_t, &cfg.rpn, cfg.lambda_rpn_reg);
+        let roi_samples = roi_t.samples();
         let out = self.roi_heads.forward(features, &roi_t.boxes);
         let gcd = gcd_loss(
             out,
@@ -185,6 +186,7 @@ impl R2cnn {
             cls: gcd.cls,
             hbox: gcd.hbox,
             rbox: gcd.rbox,
+            roi_samples,
         }
     }
 

@@ -28,6 +28,7 @@ use grasp_geom::rng::SplitMix64;
 use indicatif::{ProgressBar, ProgressStyle};
 use r2cnn_model::R2cnn;
 use r2cnn_model::backbone::weights::load_torchvision;
+use r2cnn_model::loss::RoiSamples;
 use serde_json::json;
 
 use crate::data::FoldData;
@@ -177,7 +178,8 @@ fn check_finite(values: &[(&str, f64)], epoch: usize, step: usize, last: &Path) 
 
 /// One data-parallel step's losses and summed gradients: the batch split over `devices`
 /// (see [`crate::parallel`]); shard `k` draws its anchor/proposal samples from the step's
-/// key extended with `k`. The reported losses are the shard losses weighted by shard size.
+/// key extended with `k`. The reported losses are the shard losses weighted by shard size,
+/// the RoI sample counts the shards' sums.
 /// One training image as the network reads it: colour, and the prepared depth of a depth input.
 type Item = (image::RgbImage, Option<DepthImage>);
 
@@ -200,7 +202,7 @@ fn data_parallel_losses(
     images: &[Item],
     targets: &[Vec<grasp_geom::GraspRect>],
     key: [u64; 3],
-) -> (Vec<(&'static str, f64)>, GradientsParams) {
+) -> (StepValues, GradientsParams) {
     let n = images.len();
     let shards = shard_ranges(n, devices.len());
     let (grads, parts) = sharded_gradients(model, devices, shards, |replica, (a, b), dev| {
@@ -213,16 +215,21 @@ fn data_parallel_losses(
             .into_iter()
             .map(|(k, v)| (k, v * w))
             .collect();
-        (losses.total() * w, values)
+        (losses.total() * w, (values, losses.roi_samples))
     });
-    let mut values = parts[0].clone();
-    for p in &parts[1..] {
+    let (mut values, mut roi) = parts[0].clone();
+    for (p, r) in &parts[1..] {
         for (acc, (_, v)) in values.iter_mut().zip(p) {
             acc.1 += v;
         }
+        roi.grasps += r.grasps;
+        roi.sampled += r.sampled;
     }
-    (values, grads)
+    ((values, roi), grads)
 }
+
+/// A step's named losses and the RoI head's sample counts.
+type StepValues = (Vec<(&'static str, f64)>, RoiSamples);
 
 /// Rectangle-metric accuracy of the top-1 grasp over the fold's test images, scored in
 /// original image pixels (the paper's protocol: exact polygons, < 30°, Jaccard > 0.25) with
@@ -439,13 +446,13 @@ impl<'a> Session<'a> {
         epoch: usize,
         step: usize,
         lr: f64,
-    ) -> Result<(R2cnn, Vec<(&'static str, f64)>)> {
+    ) -> Result<(R2cnn, StepValues)> {
         let key = [self.cfg.run.seed, 0xBA7C, self.progress.global_step as u64];
-        let (values, grads) = if self.devices.len() == 1 {
+        let ((values, roi), grads) = if self.devices.len() == 1 {
             let x = batch_tensor(self.cfg.data.input, images, &self.devices[0]);
             let mut rng = SplitMix64::from_key(&key);
             let losses = model.forward_train(x, targets, &mut rng);
-            let values = losses.values();
+            let values = (losses.values(), losses.roi_samples);
             let grads = GradientsParams::from_grads(losses.total().backward(), &model);
             (values, grads)
         } else {
@@ -459,14 +466,14 @@ impl<'a> Session<'a> {
             )
         };
         check_finite(&values, epoch, step, &self.last())?;
-        Ok((self.optim.step(lr, model, grads), values))
+        Ok((self.optim.step(lr, model, grads), (values, roi)))
     }
 
     /// Logging: a `metrics.jsonl` record every `run.log_every` steps, and the same on the
     /// progress bar (a terminal) or as a line (otherwise).
     fn log_step(
         &mut self,
-        values: &[(&'static str, f64)],
+        (values, roi): &StepValues,
         (epoch, step, steps): (usize, usize, usize),
         lr: f64,
         ips: f64,
@@ -484,6 +491,8 @@ impl<'a> Session<'a> {
         for (k, v) in values {
             rec[*k] = json!(v);
         }
+        rec["roi_grasps"] = json!(roi.grasps);
+        rec["roi_sampled"] = json!(roi.sampled);
         self.metrics.log(rec)?;
         let msg = format!(
             "loss {total:.4} ({}) {ips:.2} img/s",
@@ -554,7 +563,7 @@ impl<'a> Session<'a> {
                 (model, values) = self.step(model, &images, &targets, epoch, step, lr)?;
                 self.summary
                     .losses
-                    .push(values.iter().map(|(_, v)| v).sum());
+                    .push(values.0.iter().map(|(_, v)| v).sum());
                 images_done += images.len();
                 let ips = images_done as f64 / t_epoch.elapsed().as_secs_f64();
                 self.log_step(&values, (epoch, step, steps), lr, ips, bar.as_ref())?;

@@ -23,6 +23,14 @@ pub struct RoiBatchTargets {
 }
 
 impl RoiBatchTargets {
+    /// Grasp and all sampled proposals so far.
+    pub fn samples(&self) -> crate::loss::RoiSamples {
+        crate::loss::RoiSamples {
+            grasps: self.fg_rows.len(),
+            sampled: self.labels.len(),
+        }
+    }
+
     /// Adds the next image's sampled proposals.
     pub fn push(&mut self, t: RoiTargets) {
         let row0 = self.labels.len();
