@@ -12,7 +12,7 @@
 //! ```
 //!
 //! Grasps are in the image's pixels, best first, in the convention of the predictions file
-//! (`eval::predictions`): centre `x, y`, opening width `w`, jaw size `h`, `angle_deg` the
+//! (`report::predictions`): centre `x, y`, opening width `w`, jaw size `h`, `angle_deg` the
 //! opening edge's direction counter-clockwise from the image's x-axis as seen on screen.
 //! Errors raise `r2grasp.R2graspError` with the message the command-line tools print.
 
@@ -20,14 +20,14 @@ use std::path::{Path, PathBuf};
 use std::sync::{PoisonError, RwLock, RwLockReadGuard};
 
 use detector::Which;
-use eval::predictions::{PredictedGrasp, Predictions};
-use eval::runner::{EvalImages, evaluate};
-use eval::score::{Protocol, Scope, score};
 use image::RgbImage;
 use numpy::{PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyException, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
+use report::predictions::{PredictedGrasp, Predictions};
+use report::runner::{EvalImages, evaluate};
+use report::score::{Protocol, Scope, score};
 
 pyo3::create_exception!(
     r2grasp,
@@ -263,7 +263,7 @@ impl PyDetector {
         // A depth model reads the file beside the image unless one is given.
         let depth = match depth {
             None if self.get().input().uses_depth() => {
-                Some(eval::batch::depth_beside(&path).map_err(to_py)?)
+                Some(detector::input::depth_beside(&path).map_err(to_py)?)
             }
             given => given,
         };

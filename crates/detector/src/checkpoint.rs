@@ -4,7 +4,8 @@
 //! Layout: `R2GCKPT1` (8 bytes) · header length (u64 LE) · header JSON · model (burnpack
 //! bytes, ParamIds included so the optimiser state lines up) · optimiser bytes. The header
 //! holds the byte lengths, the CRC-32 of the payload, the epoch and step to resume at and the
-//! config as TOML. Writing goes to `NAME.tmp`, is flushed to disk, then renamed over `NAME`:
+//! config as TOML. Writing goes to a temporary file, is flushed to disk, then renamed over `NAME`
+//! ([`crate::layout::write_atomic_keeping`]):
 //! a crash leaves the previous checkpoint intact. Randomness needs no saved state: every draw
 //! is a pure function of (seed, epoch, step) (see `run`).
 
@@ -122,7 +123,7 @@ impl Checkpoint {
         h.finalize()
     }
 
-    /// Writes atomically: temp file, fsync, rename.
+    /// Writes atomically ([`crate::layout::write_atomic_keeping`]: temp file, fsync, rename).
     pub fn write(&self, path: &Path) -> Result<(), CheckpointError> {
         self.write_with_previous(path, None)
     }
@@ -135,10 +136,6 @@ impl Checkpoint {
         path: &Path,
         previous: Option<&Path>,
     ) -> Result<(), CheckpointError> {
-        let io = |cause| CheckpointError::Io {
-            path: path.to_path_buf(),
-            cause,
-        };
         let header = Header {
             format: FORMAT,
             writer: format!("r2grasp {}", env!("CARGO_PKG_VERSION")),
@@ -149,37 +146,17 @@ impl Checkpoint {
             crc32: Self::crc(&self.model, &self.optim, &self.config_toml),
         };
         let header = serde_json::to_vec(&header).expect("header serialises");
-        let tmp = path.with_extension("ckpt.tmp");
-        let written = (|| {
-            let mut f = std::fs::File::create(&tmp)?;
+        crate::layout::write_atomic_keeping(path, previous, |f| {
             f.write_all(MAGIC)?;
             f.write_all(&(header.len() as u64).to_le_bytes())?;
             f.write_all(&header)?;
             f.write_all(&self.model)?;
-            f.write_all(&self.optim)?;
-            f.sync_all()
-        })();
-        if let Err(e) = written {
-            // A full disk leaves no half-written temp file taking the space (best effort).
-            let _ = std::fs::remove_file(&tmp);
-            return Err(io(e));
-        }
-        if let Some(prev) = previous
-            && path.exists()
-        {
-            std::fs::rename(path, prev).map_err(|cause| CheckpointError::Io {
-                path: prev.to_path_buf(),
-                cause,
-            })?;
-        }
-        std::fs::rename(&tmp, path).map_err(io)?;
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            // Persist the renames themselves (best effort: not every platform syncs folders).
-            if let Ok(d) = std::fs::File::open(dir) {
-                let _ = d.sync_all();
-            }
-        }
-        Ok(())
+            f.write_all(&self.optim)
+        })
+        .map_err(|e| CheckpointError::Io {
+            path: e.path,
+            cause: e.cause,
+        })
     }
 
     /// Reads and verifies a checkpoint.
@@ -282,7 +259,12 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("last.ckpt");
         sample().write(&p).unwrap();
-        assert!(!dir.path().join("last.ckpt.tmp").exists());
+        // Only the checkpoint itself: no temporary file left behind.
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["last.ckpt"]);
         let back = Checkpoint::read(&p).unwrap();
         assert_eq!(back.progress, sample().progress);
         assert_eq!(back.model, sample().model);

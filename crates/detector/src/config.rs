@@ -9,8 +9,8 @@
 use cornell_data::DatasetFormat;
 use cornell_data::depth::InputKind;
 use cornell_data::split::SplitKind;
-use r2cnn_model::backend::DeviceSpec;
 use r2cnn_model::{R2cnnConfig, ResNetDepth};
+use r2cnn_ops::backend::DeviceSpec;
 use serde::{Deserialize, Serialize};
 use toml::Value;
 
@@ -196,7 +196,7 @@ pub struct RunConfig {
     /// Stop after this many steps in total (0 = no cap): for smoke runs.
     pub max_steps: usize,
     /// Compute device by name: `flex`, `ndarray`, `cuda[:N]`, `wgpu[:KIND[:N]]`,
-    /// `tch[:cpu|:cuda[:N]]` ([`r2cnn_model::backend::SPELLINGS`]).
+    /// `tch[:cpu|:cuda[:N]]` ([`r2cnn_ops::backend::SPELLINGS`]).
     #[serde(with = "by_name")]
     pub device: DeviceSpec,
     /// Device indices for data-parallel training (`[0, 1]` = two GPUs; the batch is split

@@ -12,8 +12,8 @@ use cornell_data::augment::TestTransform;
 use cornell_data::depth::{InputKind, prepare_depth};
 use grasp_geom::{AxisBox, Point, Similarity};
 use image::RgbImage;
-use r2cnn_model::backend::{BackendKind, DeviceSpec};
 use r2cnn_model::{Grasp, R2cnn};
+use r2cnn_ops::backend::{BackendKind, DeviceSpec};
 
 use crate::checkpoint::{Checkpoint, Progress};
 use crate::config::TrainConfig;
@@ -49,8 +49,8 @@ pub fn checkpoint_path(arg: &Path, which: Which) -> Result<PathBuf> {
             arg.display()
         );
     }
-    let best = arg.join("best.ckpt");
-    let last = arg.join("last.ckpt");
+    let layout = crate::RunLayout::new(arg);
+    let (best, last) = (layout.best(), layout.last());
     if which == Which::BestOrLast && best.is_file() {
         Ok(best)
     } else if last.is_file() {

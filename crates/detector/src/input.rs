@@ -80,6 +80,21 @@ pub fn input_tensor(kind: InputKind, images: &[InputImage<'_>], device: &Device)
     Tensor::from_data(TensorData::new(data, [images.len(), c, h, w]), device)
 }
 
+/// The depth image a dataset keeps beside a colour image: Cornell's `pcdNNNNd.tiff` for
+/// `pcdNNNNr.png`, Jacquard's `N_ID_perfect_depth.tiff` for `N_ID_RGB.png` (a network that
+/// reads depth needs it for every image).
+pub fn depth_beside(image: &std::path::Path) -> anyhow::Result<std::path::PathBuf> {
+    match cornell_data::depth_path_beside(image) {
+        Some(depth) => Ok(depth),
+        None => anyhow::bail!(
+            "{}: this network reads depth, found beside a Cornell image pcdNNNNr.png as pcdNNNNd.tiff \
+             or a Jacquard image N_ID_RGB.png as N_ID_perfect_depth.tiff; give the depth with --depth \
+             (one image)",
+            image.display()
+        ),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,6 +15,7 @@
 //!   overlays), stored in every checkpoint;
 //! - [`network`]: config → `R2cnnConfig`, seeded initialisation, weights as bytes in and out;
 //! - [`checkpoint`]: the checkpoint file (atomic, checksummed);
+//! - [`layout`]: the run directory's file names, and the one atomic write;
 //! - [`detector`]: [`Detector`] (checkpoint → network + test transform → grasps);
 //! - [`export`]: the network as safetensors with the PyTorch peer's key names;
 //! - [`input`]: colour and depth images into the network's input tensor (`data.input`);
@@ -26,9 +27,11 @@ pub mod detector;
 pub mod export;
 pub mod fold;
 pub mod input;
+pub mod layout;
 pub mod network;
 
 pub use checkpoint::{Checkpoint, Progress};
 pub use config::TrainConfig;
 pub use detector::{Detector, Which, checkpoint_path};
+pub use layout::RunLayout;
 pub use r2cnn_model::Grasp;

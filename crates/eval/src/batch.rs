@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use cornell_data::jacquard::{self, JacquardFile};
 use detector::Detector;
+use detector::input::depth_beside;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
@@ -185,21 +186,6 @@ pub fn detect_images(
         })),
         images,
     })
-}
-
-/// The depth image a dataset keeps beside a colour image: Cornell's `pcdNNNNd.tiff` for
-/// `pcdNNNNr.png`, Jacquard's `N_ID_perfect_depth.tiff` for `N_ID_RGB.png` (a network that
-/// reads depth needs it for every image).
-pub fn depth_beside(image: &Path) -> Result<PathBuf> {
-    match cornell_data::depth_path_beside(image) {
-        Some(depth) => Ok(depth),
-        None => anyhow::bail!(
-            "{}: this network reads depth, found beside a Cornell image pcdNNNNr.png as pcdNNNNd.tiff \
-             or a Jacquard image N_ID_RGB.png as N_ID_perfect_depth.tiff; give the depth with --depth \
-             (one image)",
-            image.display()
-        ),
-    }
 }
 
 #[cfg(test)]

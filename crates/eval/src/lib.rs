@@ -5,15 +5,12 @@
 //! [`predictions`], [`score`], [`runner`], [`render`], [`plot`], [`write_atomic`]. Here:
 //!
 //! - [`batch`]: detection over many images into one predictions file, overlays on request;
-//! - [`serve`]: the HTTP detection service (`eval serve`);
-//! - [`folds`]: one fold's result on disk, and merging the finished folds of a shared folder;
-//! - [`crossval`]: five folds through the train crate's library;
-//! - [`table1`]: the paper's Table 1 ablation.
+//! - [`serve`]: the HTTP detection service (`eval serve`).
+//!
+//! Nothing here trains: cross validation and Table 1 are `train crossval` and `train table1`
+//! (the train crate's `experiments`).
 
 pub mod batch;
-pub mod crossval;
-pub mod folds;
 pub mod serve;
-pub mod table1;
 
 pub use report::{plot, predictions, render, runner, score, write_atomic};

@@ -1,4 +1,5 @@
-//! `eval`: scoring, running trained models, pictures, cross validation and Table 1.
+//! `eval`: scoring, running trained models, pictures, the detection service and export.
+//! Cross validation and Table 1 train, so they are `train crossval` and `train table1`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -8,23 +9,20 @@ use clap::{Parser, Subcommand};
 use cornell_data::split::SplitKind;
 use cornell_data::{GraspDataset, OpenOptions, embedded_dataset_dir};
 use detector::fold::dataset_dir;
-use detector::{Detector, Which};
-use eval::crossval::{cross_validate, crossval_report};
+use detector::{Detector, RunLayout, Which};
 use eval::predictions::{PredictedGrasp, Predictions};
 use eval::render::{GalleryOptions, gallery, overlay, run_gallery, write_png};
 use eval::runner::{EvalImages, evaluate};
 use eval::score::{Protocol, Scope, ScoreReport, protocols_table, score};
 use eval::serve::ServeOptions;
-use eval::table1::{Anchors, Table1Options, reproduce_table1, table1_report};
 use eval::{plot, write_atomic};
 use serde_json::json;
-use train::config_args::ConfigArgs;
 
 #[derive(Parser, Debug)]
 #[command(
     name = "eval",
     version,
-    about = "Score grasp predictions with the rectangle metric, run trained R2CNN models, cross-validate, reproduce Table 1"
+    about = "Score grasp predictions with the rectangle metric, run trained R2CNN models, serve and export them"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -59,11 +57,6 @@ enum Command {
     Gallery(GalleryArgs),
     /// Plot a run's metrics.jsonl (losses, validation accuracy) as a PNG.
     Plot(PlotArgs),
-    /// Five-fold cross validation: train every fold through the train library, evaluate each,
-    /// report mean ± std.
-    Crossval(CrossvalArgs),
-    /// The paper's Table 1: anchor scales x inclined NMS x image-/object-wise.
-    Table1(Table1Args),
     /// An HTTP detection service over one trained model: POST /detect (a PNG/JPEG body) ->
     /// JSON grasps, GET /health. Writes nothing; prints the address it listens on.
     Serve(ServeArgs),
@@ -249,66 +242,6 @@ struct PlotArgs {
     out: Option<PathBuf>,
 }
 
-/// The options of `eval crossval`.
-#[derive(clap::Args, Debug)]
-struct CrossvalArgs {
-    /// `image` or `object`.
-    #[arg(long, required_unless_present = "report")]
-    split: Option<SplitKind>,
-    #[command(flatten)]
-    config: ConfigArgs,
-    /// Folds to train and evaluate (default 1..=5); the report covers every fold finished in
-    /// --out, whoever trained it.
-    #[arg(long, value_delimiter = ',')]
-    folds: Option<Vec<usize>>,
-    /// Output folder, which may be shared by several jobs: one training run per fold in fold-N
-    /// (a fold already there is continued when its config.toml is this config, refused
-    /// otherwise; never overwritten), its predictions and results, and crossval.md /
-    /// crossval.json merged from every finished fold (rewritten each time).
-    #[arg(long)]
-    out: PathBuf,
-    /// Train nothing: merge the folds finished in --out into crossval.md / crossval.json.
-    #[arg(long, conflicts_with_all = ["split", "folds"])]
-    report: bool,
-    #[command(flatten)]
-    protocol: ProtocolArgs,
-}
-
-/// The options of `eval table1`.
-#[derive(clap::Args, Debug)]
-struct Table1Args {
-    /// Dataset folder, Cornell or Jacquard (not needed with --tiny or --report).
-    #[arg(long)]
-    dataset: Option<PathBuf>,
-    /// Folder with the table1-*.toml overlays.
-    #[arg(long, default_value = "configs")]
-    configs: PathBuf,
-    /// Output folder, which may be shared by several jobs: one training run per (anchor
-    /// setting, split, fold) in SETTING-SPLIT/fold-N, continued when already there with the
-    /// same config and refused otherwise (never overwritten), and table1.md / table1.json
-    /// merged from every finished fold (rewritten each time).
-    #[arg(long)]
-    out: PathBuf,
-    /// One step per fold of a tiny network on the embedded data (what CI runs).
-    #[arg(long)]
-    tiny: bool,
-    /// Anchor settings to train: a8 = scales (8,16,32), a4 = (4,8,16,32) (default both).
-    #[arg(long, value_delimiter = ',')]
-    anchors: Option<Vec<Anchors>>,
-    /// Splits to train: image, object (default both).
-    #[arg(long, value_delimiter = ',')]
-    splits: Option<Vec<SplitKind>>,
-    /// Folds to train (default 1..=5).
-    #[arg(long, value_delimiter = ',')]
-    folds: Option<Vec<usize>>,
-    /// `key=value` overlays applied last (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
-    /// Train nothing: merge the folds finished in --out into table1.md / table1.json.
-    #[arg(long, conflicts_with_all = ["dataset", "tiny", "anchors", "splits", "folds", "set"])]
-    report: bool,
-}
-
 fn open_dataset(dir: Option<&Path>, min_size: u32) -> Result<GraspDataset> {
     let dir = dir.map_or_else(embedded_dataset_dir, Path::to_path_buf);
     Ok(GraspDataset::open(
@@ -344,7 +277,20 @@ fn print_report(report: &ScoreReport) {
     }
 }
 
+/// The subcommands that moved to `train`, where training lives.
+const MOVED_TO_TRAIN: [&str; 2] = ["crossval", "table1"];
+
 fn main() -> ExitCode {
+    if let Some(cmd) = std::env::args()
+        .nth(1)
+        .filter(|a| MOVED_TO_TRAIN.contains(&a.as_str()))
+    {
+        eprintln!(
+            "error: `eval {cmd}` is now `train {cmd}`, with the same options (it trains, so it \
+             lives with training): cargo run --release -p train -- {cmd} ..."
+        );
+        return ExitCode::from(2);
+    }
     let cli = Cli::parse();
     // `eval score ... | head`: end quietly when the reader goes away, as any Unix tool does.
     // Not for the service, which must outlive whoever reads its log (its sockets never
@@ -370,8 +316,6 @@ fn dispatch(cmd: Command) -> Result<()> {
         Command::Detect(a) => detect_command(a),
         Command::Gallery(a) => gallery_command(a),
         Command::Plot(a) => plot_command(a),
-        Command::Crossval(a) => crossval_command(a),
-        Command::Table1(a) => table1_command(a),
         Command::Serve(a) => serve_command(a),
         Command::Export(a) => export_command(a),
     }
@@ -473,11 +417,12 @@ fn run_command(args: RunArgs) -> Result<()> {
     );
     print_report(&e.report);
     println!("{}", e.timing.summary_line());
-    let pp = dir.join("predictions.json");
+    let layout = RunLayout::new(&dir);
+    let pp = layout.predictions();
     e.predictions
         .write(&pp)
         .with_context(|| format!("writing {}", pp.display()))?;
-    let rp = dir.join("results.json");
+    let rp = layout.results();
     write_json(&rp, &e.report)?;
     println!(
         "predictions: {}\nper-image results: {}",
@@ -485,7 +430,7 @@ fn run_command(args: RunArgs) -> Result<()> {
         rp.display()
     );
     if want_gallery {
-        let g = dir.join("gallery.png");
+        let g = layout.gallery();
         write_png(&g, &run_gallery(&cfg, &e.report)?)?;
         println!("gallery: {}", g.display());
     }
@@ -535,7 +480,7 @@ fn detect_command(args: DetectArgs) -> Result<()> {
         (true, d) => {
             let path = match d {
                 Some(p) => p,
-                None => eval::batch::depth_beside(&image)?,
+                None => detector::input::depth_beside(&image)?,
             };
             Some(cornell_data::load_depth(&path)?)
         }
@@ -650,7 +595,7 @@ fn gallery_command(args: GalleryArgs) -> Result<()> {
 fn plot_command(args: PlotArgs) -> Result<()> {
     let PlotArgs { run, out } = args;
     let metrics = if run.is_dir() {
-        run.join("metrics.jsonl")
+        RunLayout::new(&run).metrics()
     } else {
         run.clone()
     };
@@ -659,74 +604,9 @@ fn plot_command(args: PlotArgs) -> Result<()> {
         metrics
             .parent()
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
-            .join("curves.png")
+            .join(RunLayout::CURVES)
     });
     write_png(&out, &plot::render(&curves, &metrics.display().to_string()))?;
     println!("curves: {}", out.display());
-    Ok(())
-}
-
-/// `eval crossval`: five-fold cross validation: train the selected folds through the train library, evaluate each, report mean ± std over every finished fold.
-fn crossval_command(args: CrossvalArgs) -> Result<()> {
-    let CrossvalArgs {
-        split,
-        config,
-        folds,
-        out,
-        report,
-        protocol,
-    } = args;
-    let cv = match split {
-        Some(split) if !report => {
-            let cfg = config.resolve(|cfg| cfg.data.split = split)?;
-            let folds = folds.unwrap_or_else(|| (1..=cfg.data.num_folds).collect());
-            cross_validate(&cfg, &folds, &out, &protocol.protocol(), false)?
-        }
-        _ => crossval_report(&out)?,
-    };
-    let title = format!("Cross validation ({}-wise)", cv.split);
-    cv.write(&out, &title)?;
-    print!("\n{}", cv.markdown(&title));
-    println!("\nwritten: {}/crossval.md, crossval.json", out.display());
-    Ok(())
-}
-
-/// `eval table1`: the paper's Table 1: anchor scales x inclined NMS x image-/object-wise.
-fn table1_command(args: Table1Args) -> Result<()> {
-    let Table1Args {
-        dataset,
-        configs,
-        out,
-        tiny,
-        anchors,
-        splits,
-        folds,
-        set,
-        report,
-    } = args;
-    let table = if report {
-        table1_report(&out)?
-    } else {
-        reproduce_table1(&Table1Options {
-            dataset,
-            configs_dir: configs,
-            out: out.clone(),
-            tiny,
-            anchors: anchors.unwrap_or_else(|| Anchors::ALL.to_vec()),
-            splits: splits.unwrap_or_else(|| vec![SplitKind::Image, SplitKind::Object]),
-            folds: folds.unwrap_or_else(|| (1..=eval::table1::FOLDS).collect()),
-            sets: set,
-            quiet: tiny,
-        })?
-    };
-    print!("{}", table.markdown());
-    // Both NMS rows of an anchor setting share their trainings: count the NMS-on cells.
-    let trained = table.cells.iter().filter(|c| c.nms);
-    let finished: usize = trained.clone().map(|c| c.result.folds.len()).sum();
-    let all: usize = trained.map(|c| c.result.num_folds).sum();
-    println!(
-        "\n{finished} of {all} trainings finished; written to {}/table1.md and table1.json",
-        out.display()
-    );
     Ok(())
 }

@@ -6,6 +6,7 @@
 //! run, the backend and the thread count. Weights are random: latency does not depend on them
 //! (except through the number of detections, which NMS bounds).
 
+#[path = "../../r2cnn-ops/benches/common/mod.rs"]
 mod common;
 
 use burn::prelude::*;
@@ -22,7 +23,7 @@ fn main() {
         .map(|i| ((i % 977) as f32 / 977.0 - 0.5) * 2.0)
         .collect();
     let image = Tensor::<4>::from_data(TensorData::new(v, [1, 3, 512, 512]), &device);
-    let threads = r2cnn_model::backend::threads();
+    let threads = r2cnn_ops::backend::threads();
     let times = sorted_times(runs, || {
         std::hint::black_box(model.forward_infer(image.clone()));
     });
@@ -62,10 +63,8 @@ fn main() {
     // scripts/pytorch-peer/stages.py.
     let b = &model.backbone;
     let stem = |x: Tensor<4>| {
-        let x = b
-            .bn1
-            .forward_after_then(&b.conv1, x, r2cnn_model::ops::Then::Relu);
-        r2cnn_model::ops::max_pool2d(x, [3, 3], [2, 2], [1, 1])
+        let x = b.bn1.forward_after_then(&b.conv1, x, r2cnn_ops::Then::Relu);
+        r2cnn_ops::max_pool2d(x, [3, 3], [2, 2], [1, 1])
     };
     let blocks = |blocks: &[r2cnn_model::backbone::Block], mut x: Tensor<4>| {
         for blk in blocks {

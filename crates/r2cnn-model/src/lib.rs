@@ -9,33 +9,24 @@
 //! - [`backbone`]: ResNet-18/34/50/101 up to `layer3` (C4), frozen BN, torchvision weights;
 //! - [`anchors`], [`box_coder`], [`matcher`], [`sampler`]: torchvision's detection utilities;
 //! - [`rpn`]: head, anchor targets, L_RPN, proposal selection;
-//! - [`ops`]: the compute seam — one function per operation (convolution with what follows
-//!   it, ReLU, max pool, RoIAlign, the SGD arithmetic), each deciding which kernel
-//!   serves the tensor's backend: the flex kernels with their lean backward passes, or the
-//!   generic Burn paths beside them;
-//! - [`conv`]: the network's `Conv2d` layers through [`ops::conv2d`];
-//! - [`optim`]: the element-wise optimiser arithmetic train's SGD step uses;
-//! - [`roi_heads`]: multi-pooled triple-task head (RoIAlign from [`ops`]), its targets, L_GCD,
+//! - [`roi_heads`]: multi-pooled triple-task head (RoIAlign from `r2cnn_ops`), its targets, L_GCD,
 //!   decoding and inclined NMS;
 //! - [`host`]: the stages' host/device crossings (read-backs, index and target uploads);
 //! - [`loss`]: loss functions and the named [`Losses`];
-//! - [`model`]: [`R2cnn`], whose `forward_train` and `forward_infer` compose the stages;
-//! - [`backend`]: devices by name (`--device cuda:1`, `wgpu:cpu`…), opened with clear errors
-//!   ([`cuda_driver`] asks the NVIDIA driver first).
+//! - [`model`]: [`R2cnn`], whose `forward_train` and `forward_infer` compose the stages.
+//!
+//! Every convolution, ReLU, max pool and RoIAlign goes through the compute crate
+//! (`r2cnn-ops`), which decides the kernel for the tensor's backend and opens devices; this
+//! crate holds no kernel and no unsafe code.
 
 pub mod anchors;
 pub mod backbone;
-pub mod backend;
 pub mod box_coder;
-pub mod conv;
-pub mod cuda_driver;
 pub mod host;
 pub mod input;
 pub mod loss;
 pub mod matcher;
 pub mod model;
-pub mod ops;
-pub mod optim;
 pub mod roi_heads;
 pub mod rpn;
 pub mod sampler;

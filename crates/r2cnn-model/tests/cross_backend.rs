@@ -26,7 +26,7 @@ use burn::prelude::*;
 use common::{grasps, pattern_input, small_config};
 use grasp_geom::rng::SplitMix64;
 use r2cnn_model::R2cnn;
-use r2cnn_model::backend::{Adapter, BackendKind, DeviceSpec};
+use r2cnn_ops::backend::{Adapter, BackendKind, DeviceSpec};
 
 /// Every float parameter's dotted path, its values and (given gradients) its gradient.
 struct Params<'a> {

@@ -17,24 +17,7 @@ pub mod render;
 pub mod runner;
 pub mod score;
 
-use std::io::Write;
-use std::path::Path;
-
-/// Writes a file atomically: a temporary file beside it, fsync, then a rename, so a reader
-/// never sees half a file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
-    if let Some(d) = dir {
-        std::fs::create_dir_all(d)?;
-    }
-    let name = path
-        .file_name()
-        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
-}
+/// Writes a file atomically (a temporary file beside it, fsync, a rename, the folder synced),
+/// so a reader never sees half a file: the run directory's one atomic write,
+/// [`detector::layout::write_atomic`].
+pub use detector::layout::write_atomic;

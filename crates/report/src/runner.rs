@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use detector::Detector;
 use detector::config::TrainConfig;
 use detector::fold::{Fold, open_dataset};
-use r2cnn_model::backend::threads;
+use r2cnn_ops::backend::threads;
 use serde::Serialize;
 use serde_json::json;
 

@@ -47,9 +47,9 @@ use cornell_data::augment::TestTransform;
 use cornell_data::{GraspDataset, ImageId, OpenOptions, embedded_dataset_dir};
 use grasp_geom::GraspRect;
 use grasp_geom::rng::SplitMix64;
-use r2cnn_model::backend::DeviceSpec;
 use r2cnn_model::input::images_to_tensor;
 use r2cnn_model::{R2cnn, R2cnnConfig};
+use r2cnn_ops::backend::DeviceSpec;
 use serde_json::{Value, json};
 use train::sgd::SgdSettings;
 
@@ -436,7 +436,7 @@ pub fn main() {
         "backend": args.device.backend.name(),
         "device": args.device.to_string(),
         "first_s": r(first_s, 6),
-        "features": r2cnn_model::backend::features(),
+        "features": r2cnn_ops::backend::features(),
         "cpu": cpu_model(),
         "input_checksums": images.iter().copied().map(checksum).collect::<Vec<_>>(),
         "ground_truths": targets.iter().map(Vec::len).collect::<Vec<_>>(),
@@ -458,7 +458,7 @@ pub fn main() {
             args.reps,
             args.warmup,
             peak_rss,
-            r2cnn_model::backend::features()
+            r2cnn_ops::backend::features()
         );
     }
 }

@@ -1,5 +1,5 @@
 //! The command-line options that describe a run's config (`--config`, `--set`, `--dataset`),
-//! shared by `train` and `eval crossval`, and the compiled-in default setting.
+//! shared by `train` and `train crossval`, and the compiled-in default setting.
 
 use detector::config::TrainConfig;
 
@@ -7,7 +7,7 @@ use detector::config::TrainConfig;
 /// `--config` and `--dataset` uses.
 pub const CPU_SMALL: &str = include_str!("../../../configs/cpu-small.toml");
 
-/// The command-line options that describe a config, shared by `train` and `eval crossval`:
+/// The command-line options that describe a config, shared by `train` and `train crossval`:
 /// `--config FILE`, `--set KEY=VALUE` (repeatable) and `--dataset DIR`.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct ConfigArgs {

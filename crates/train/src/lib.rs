@@ -10,10 +10,13 @@
 //! - [`run_dir`]: a run directory is never overwritten implicitly, one writer at a time;
 //! - [`pictures`]: the curves and gallery a finished run leaves in its directory;
 //! - [`parallel`]: data-parallel steps over several devices (`--devices 0,1`);
-//! - [`sgd`]: PyTorch's SGD update (momentum, dampening, weight decay), lean on memory.
+//! - [`sgd`]: PyTorch's SGD update (momentum, dampening, weight decay), lean on memory;
+//! - [`experiments`]: cross validation and the paper's Table 1, many runs into one folder
+//!   (`train crossval`, `train table1`).
 
 pub mod config_args;
 pub mod data;
+pub mod experiments;
 pub mod parallel;
 pub mod pictures;
 pub mod run;

@@ -1,4 +1,5 @@
-//! `train`: the user's entry point. `cargo run --release -p train -- --fold 3 --split object`.
+//! `train`: the user's entry point. `cargo run --release -p train -- --fold 3 --split object`
+//! trains one fold; `train crossval` and `train table1` run many trainings into one folder.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -7,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use cornell_data::split::SplitKind;
 use detector::config::TrainConfig;
-use r2cnn_model::backend::DeviceSpec;
+use r2cnn_ops::backend::DeviceSpec;
 use train::config_args::ConfigArgs;
 use train::run::{RunOptions, run};
 use train::run_dir::Start;
@@ -19,13 +20,19 @@ use train::run_dir::Start;
 #[path = "../benches/side_by_side.rs"]
 mod side_by_side;
 
+mod experiments_cli;
+
 #[derive(Parser, Debug)]
 #[command(
     name = "train",
     version,
-    about = "Train R2CNN grasp detection on a Cornell fold"
+    about = "Train R2CNN grasp detection on a Cornell fold, cross-validate, reproduce Table 1",
+    args_conflicts_with_subcommands = true
 )]
 struct Cli {
+    /// An experiment of many trainings instead of one fold.
+    #[command(subcommand)]
+    experiment: Option<experiments_cli::Experiment>,
     /// Test fold, 1..=5 (the rest trains).
     #[arg(long)]
     fold: Option<usize>,
@@ -60,7 +67,7 @@ struct Cli {
 fn resolve(cli: &Cli) -> Result<TrainConfig> {
     if cli.resume {
         let dir = cli.out.as_ref().context("--resume needs --out RUN_DIR")?;
-        let path = dir.join("config.toml");
+        let path = detector::RunLayout::new(dir).config();
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("reading {}", path.display()))?;
         if cli.config.any()
@@ -102,7 +109,16 @@ fn main() -> ExitCode {
         side_by_side::main();
         return ExitCode::SUCCESS;
     }
-    let cli = Cli::parse();
+    let mut cli = Cli::parse();
+    if let Some(experiment) = cli.experiment.take() {
+        return match experiments_cli::run(experiment) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        };
+    }
     let result = resolve(&cli).and_then(|cfg| {
         let out = cli.out.clone().unwrap_or_else(|| {
             let secs = std::time::SystemTime::now()

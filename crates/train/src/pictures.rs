@@ -15,8 +15,9 @@ use report::{plot, render};
 /// with the paper's protocol); returns the files written.
 pub fn write(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
-    let metrics = dir.join("metrics.jsonl");
-    let curves = dir.join("curves.png");
+    let layout = detector::RunLayout::new(dir);
+    let metrics = layout.metrics();
+    let curves = layout.curves();
     render::write_png(
         &curves,
         &plot::render(
@@ -29,7 +30,7 @@ pub fn write(dir: &Path) -> Result<Vec<PathBuf>> {
     let cfg = detector.config().clone();
     let e = evaluate(&detector, &cfg, EvalImages::FoldTest, &Protocol::paper(), 0)?;
     if e.report.total > 0 {
-        let gallery = dir.join("gallery.png");
+        let gallery = layout.gallery();
         render::write_png(&gallery, &render::run_gallery(&cfg, &e.report)?)?;
         written.push(gallery);
     }

@@ -18,11 +18,11 @@ use burn::tensor::Bytes;
 use cornell_data::DepthImage;
 use cornell_data::augment::AugmentKey;
 use cornell_data::depth::InputKind;
-use detector::Detector;
 use detector::checkpoint::{Checkpoint, Progress};
 use detector::config::TrainConfig;
 use detector::input::{InputImage, input_tensor};
 use detector::network::{init_model, load_model_bytes, model_bytes};
+use detector::{Detector, RunLayout};
 use grasp_geom::RectangleMetric;
 use grasp_geom::rng::SplitMix64;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -114,9 +114,6 @@ fn drop_metrics_after(path: &Path, global_step: usize) -> Result<()> {
     std::fs::write(path, out).with_context(|| format!("rewriting {}", path.display()))
 }
 
-/// The checkpoint `--resume` falls back to when `last.ckpt` is corrupt or missing.
-pub const PREVIOUS: &str = "prev.ckpt";
-
 /// The checkpoint to resume `cfg` from: `last.ckpt`, or — when it is missing, corrupt or was
 /// made with another config — `prev.ckpt`, saying so on stderr.
 pub fn resume_checkpoint(
@@ -136,8 +133,8 @@ pub fn resume_checkpoint(
         }
         Ok(ck)
     };
-    let last = dir.join("last.ckpt");
-    let prev = dir.join(PREVIOUS);
+    let layout = RunLayout::new(dir);
+    let (last, prev) = (layout.last(), layout.previous());
     match usable(&last) {
         Ok(ck) => Ok((ck, last)),
         Err(e) if prev.exists() => {
@@ -332,7 +329,8 @@ impl<'a> Session<'a> {
             global_step: 0,
             best_accuracy: -1.0,
         };
-        let no_checkpoint_yet = !dir.join("last.ckpt").exists() && !dir.join(PREVIOUS).exists();
+        let layout = RunLayout::new(dir);
+        let no_checkpoint_yet = !layout.last().exists() && !layout.previous().exists();
         if resume && no_checkpoint_yet {
             // Killed before its first checkpoint: nothing to lose, start over with the run's config.
             if !opts.quiet {
@@ -341,8 +339,8 @@ impl<'a> Session<'a> {
                     dir.display()
                 );
             }
-            std::fs::write(dir.join("metrics.jsonl"), "")
-                .with_context(|| format!("truncating {}/metrics.jsonl", dir.display()))?;
+            std::fs::write(layout.metrics(), "")
+                .with_context(|| format!("truncating {}", layout.metrics().display()))?;
         }
         if resume && !no_checkpoint_yet {
             let (ck, used) = resume_checkpoint(dir, cfg, opts.quiet)?;
@@ -351,7 +349,7 @@ impl<'a> Session<'a> {
                 .from_bytes(Bytes::from_bytes_vec(ck.optim))
                 .map_err(|e| anyhow::anyhow!("{}: optimiser state: {e:?}", used.display()))?;
             progress = ck.progress;
-            drop_metrics_after(&dir.join("metrics.jsonl"), progress.global_step)?;
+            drop_metrics_after(&layout.metrics(), progress.global_step)?;
             if !opts.quiet {
                 println!(
                     "resuming {} at epoch {} step {} (global step {})",
@@ -362,10 +360,11 @@ impl<'a> Session<'a> {
                 );
             }
         } else {
-            std::fs::write(dir.join("config.toml"), &resolved)
-                .with_context(|| format!("writing {}/config.toml", dir.display()))?;
+            // Atomic: a crash never leaves a half-written config for --resume to read.
+            detector::layout::write_atomic(&layout.config(), resolved.as_bytes())
+                .with_context(|| format!("writing {}", layout.config().display()))?;
         }
-        let metrics_path = dir.join("metrics.jsonl");
+        let metrics_path = layout.metrics();
         FsOpen::new()
             .create(true)
             .append(true)
@@ -412,7 +411,7 @@ impl<'a> Session<'a> {
     }
 
     fn last(&self) -> PathBuf {
-        self.opts.out_dir.join("last.ckpt")
+        RunLayout::new(&self.opts.out_dir).last()
     }
 
     /// Checkpoint: writes `model`, the optimiser and the progress to `path`;
@@ -430,7 +429,8 @@ impl<'a> Session<'a> {
             optim: optim_bytes,
             written_by: None,
         };
-        let previous = (path == self.last().as_path()).then(|| self.opts.out_dir.join(PREVIOUS));
+        let previous =
+            (path == self.last().as_path()).then(|| RunLayout::new(&self.opts.out_dir).previous());
         ck.write_with_previous(path, previous.as_deref())
             .map_err(anyhow::Error::from)
     }
@@ -617,7 +617,7 @@ impl<'a> Session<'a> {
             }
             if acc > self.progress.best_accuracy {
                 self.progress.best_accuracy = acc;
-                self.save(model, &self.opts.out_dir.join("best.ckpt"))?;
+                self.save(model, &RunLayout::new(&self.opts.out_dir).best())?;
             }
         }
         self.save(model, &self.last())

@@ -3,7 +3,7 @@
 //! directory.
 //!
 //! - [`prepare`] refuses to start a fresh run in a directory that holds one
-//!   ([`RUN_FILES`]); [`Start::Restart`] moves the old run aside to `DIR.old-N` (never
+//!   ([`RunLayout::RUN_FILES`]); [`Start::Restart`] moves the old run aside to `DIR.old-N` (never
 //!   deletes it).
 //! - [`RunLock`]: an exclusive advisory lock on `DIR/run.lock`, held for the run's lifetime
 //!   (the operating system's file lock through `std::fs::File::try_lock`, not a PID file: the
@@ -18,18 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, bail};
-
-/// The files that make a directory a run: its config, its log, its checkpoints.
-pub const RUN_FILES: [&str; 5] = [
-    "config.toml",
-    "metrics.jsonl",
-    "last.ckpt",
-    "prev.ckpt",
-    "best.ckpt",
-];
-
-/// The lock file inside a run directory.
-pub const LOCK_FILE: &str = "run.lock";
+use detector::RunLayout;
 
 /// How a run starts in its directory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -41,14 +30,6 @@ pub enum Start {
     Resume,
     /// Start over: an existing run is moved aside to `DIR.old-N` first (`--restart`).
     Restart,
-}
-
-/// The run files present in `dir`, in [`RUN_FILES`] order.
-pub fn run_files(dir: &Path) -> Vec<&'static str> {
-    RUN_FILES
-        .into_iter()
-        .filter(|f| dir.join(f).exists())
-        .collect()
 }
 
 /// An exclusive lock on a run directory, released when dropped or when the process ends.
@@ -64,7 +45,7 @@ impl RunLock {
     pub fn acquire(dir: &Path) -> Result<RunLock> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating the run directory {}", dir.display()))?;
-        let path = dir.join(LOCK_FILE);
+        let path = RunLayout::new(dir).lock();
         // Held through a read-only descriptor (a file lock needs none other), so that between
         // its writes a run keeps nothing open for writing: a disk can be remounted read-only
         // under a running training, which then stops at its next write.
@@ -153,7 +134,7 @@ fn aside(dir: &Path) -> PathBuf {
 /// [`Start::Restart`] first moves such a run to `DIR.old-N` (returned), under the old run's
 /// lock, so a run still writing there is never moved.
 pub fn prepare(dir: &Path, start: Start) -> Result<(RunLock, Option<PathBuf>)> {
-    let present = run_files(dir);
+    let present = RunLayout::new(dir).present_run_files();
     match start {
         Start::Fresh if !present.is_empty() => bail!(
             "{} already holds a run ({}); continue it with --resume, start over with --restart \
@@ -224,7 +205,7 @@ mod tests {
             std::fs::read_to_string(moved.join("last.ckpt")).unwrap(),
             "y"
         );
-        assert!(run_files(&dir).is_empty());
+        assert!(RunLayout::new(&dir).present_run_files().is_empty());
         std::fs::write(dir.join("metrics.jsonl"), "{}").unwrap();
         drop(_lock);
         let (_lock, moved) = prepare(&dir, Start::Restart).unwrap();

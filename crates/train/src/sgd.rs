@@ -10,7 +10,7 @@
 //! Burn's `Sgd` computes the same update as six tensor operations, one pass over memory each
 //! and one more parameter-sized buffer at a time (120 MB for the RoI head's `fc1`, the
 //! largest tensor of the network). This one makes two passes with
-//! [`r2cnn_model::optim::scale_add`]: the update `u = μ·v + (1 − τ)·g + λ(1 − τ)·p` into the
+//! [`r2cnn_ops::scale_add`]: the update `u = μ·v + (1 − τ)·g + λ(1 − τ)·p` into the
 //! velocity's buffer (the gradient's on the first step), then `p − lr·u` into the parameter's
 //! — in place on flex, so a step needs no memory beyond parameters, gradients and velocities
 //! and allocates nothing when it owns them; the elements are computed in the composed order,
@@ -20,7 +20,7 @@
 
 use burn::optim::{LearningRate, ModuleOptimizer, Optimizer, RecordState, StateSink, StateSource};
 use burn::prelude::*;
-use r2cnn_model::optim::scale_add;
+use r2cnn_ops::scale_add;
 
 /// Settings of [`Sgd`]; zero turns a term off.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,7 +87,7 @@ impl Optimizer for Sgd {
             dampening,
             weight_decay,
         } = self.settings;
-        // Two passes (r2cnn_model::optim::scale_add: in place on flex, bit for bit the
+        // Two passes (r2cnn_ops::scale_add: in place on flex, bit for bit the
         // composed arithmetic): the update `u` into the velocity's buffer (the gradient's
         // on the first step), then `p − lr·u` into the parameter's.
         let decay = (weight_decay != 0.0).then_some(weight_decay);

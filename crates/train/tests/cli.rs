@@ -1,19 +1,8 @@
 //! The `train` binary: a smoke run from the command line and its one-line errors.
 
-use std::process::Command;
+mod common;
 
-fn train(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_train"))
-        .args(args)
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+use common::train;
 
 #[test]
 fn smoke_run_from_the_command_line() {
@@ -110,7 +99,7 @@ fn config_errors_are_one_line() {
         "{err}"
     );
     // A known backend this build lacks is named as such (the default build has flex only).
-    if !r2cnn_model::backend::BackendKind::Cuda.compiled_in() {
+    if !r2cnn_ops::backend::BackendKind::Cuda.compiled_in() {
         let (ok, _, err) = train(&[
             "--device",
             "cuda",

@@ -259,9 +259,14 @@ fn a_full_disk_and_a_read_only_disk_stop_the_run_and_lose_nothing() -> Outcome {
     assert_eq!(out.matches("No space left").count(), 1, "said once: {out}");
     let good = Checkpoint::read(&dir.join("last.ckpt")).expect("the last good checkpoint");
     assert!(good.progress.global_step >= 1 && good.progress.global_step < steps);
+    let temporary: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
     assert!(
-        !dir.join("last.ckpt.tmp").exists(),
-        "no half-written file left"
+        temporary.is_empty(),
+        "no half-written file left: {temporary:?}"
     );
     eprintln!(
         "full disk: {}",

@@ -8,10 +8,10 @@
 mod norm;
 pub mod weights;
 
-use crate::ops::Then;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::prelude::*;
+use r2cnn_ops::Then;
 
 pub use norm::{Norm, NormKind};
 
@@ -305,7 +305,7 @@ impl ResNetC4 {
     /// `[N, in_channels, H, W]` (ImageNet-normalised RGB, then depth) `→ [N, C4, ⌈H/16⌉, ⌈W/16⌉]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let x = self.bn1.forward_after_then(&self.conv1, x, Then::Relu);
-        let mut x = crate::ops::max_pool2d(x, [3, 3], [2, 2], [1, 1]);
+        let mut x = r2cnn_ops::max_pool2d(x, [3, 3], [2, 2], [1, 1]);
         for b in self.layer1.iter().chain(&self.layer2).chain(&self.layer3) {
             x = b.forward(x);
         }

@@ -1,8 +1,8 @@
 use burn::module::Param;
 use burn::nn::conv::Conv2d;
 
-use crate::ops::Then;
 use burn::prelude::*;
+use r2cnn_ops::Then;
 
 /// Which normalisation a backbone layer applies ([`Norm::kind`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,7 +77,7 @@ impl Norm {
 
     /// `self.forward(conv.forward(x))`, with a frozen batch norm folded into the
     /// convolution: `conv(x; w)·scale + (b·scale + shift)`, through
-    /// [`crate::conv::forward_then`] — outside autodiff graphs on flex the scale is applied in
+    /// [`r2cnn_ops::conv_layer::forward_then`] — outside autodiff graphs on flex the scale is applied in
     /// the convolution's output pass; in a tracked graph it multiplies the (small) weights, one
     /// product instead of a product and a sum over the (large) output, in the forward and again
     /// in the backward pass, the weights still getting their gradient through it. Group norm
@@ -90,7 +90,7 @@ impl Norm {
     }
 
     /// `then` applied to [`Norm::forward_after`]: through
-    /// [`crate::conv::forward_then`], which fuses the ReLU and the residual sum into the
+    /// [`r2cnn_ops::conv_layer::forward_then`], which fuses the ReLU and the residual sum into the
     /// convolution outside autodiff graphs on flex.
     pub fn forward_after_then(
         &self,
@@ -99,7 +99,7 @@ impl Norm {
         then: Then<Tensor<4>>,
     ) -> Tensor<4> {
         if let NormKind::Group(_) = self.kind {
-            return then.apply(self.forward(crate::conv::forward(conv, x)));
+            return then.apply(self.forward(r2cnn_ops::conv_layer::forward(conv, x)));
         }
         let (scale, shift) = self.scale_shift();
         let weight = conv.weight.val();
@@ -107,7 +107,7 @@ impl Norm {
             Some(b) => b.val() * scale.clone() + shift,
             None => shift,
         };
-        crate::conv::forward_then(conv, x, weight, Some(scale), Some(bias), then)
+        r2cnn_ops::conv_layer::forward_then(conv, x, weight, Some(scale), Some(bias), then)
     }
 
     /// # Shapes
@@ -145,7 +145,7 @@ mod tests {
         let mut random = |n: usize, lo: f64, hi: f64| -> Vec<f32> {
             (0..n).map(|_| rng.uniform(lo, hi) as f32).collect()
         };
-        // 3x3 goes through Burn's conv2d, 1x1 through crate::conv's columns.
+        // 3x3 goes through Burn's conv2d, 1x1 through r2cnn_ops::conv_layer's columns.
         for k in [3, 1] {
             let p = k / 2;
             let conv = Conv2dConfig::new([3, 4], [k, k])

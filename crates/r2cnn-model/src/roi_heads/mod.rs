@@ -12,13 +12,13 @@ mod decode;
 mod loss;
 mod targets;
 
-use crate::ops::relu;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use grasp_geom::AxisBox;
+use r2cnn_ops::relu;
 
-use crate::ops::RoiAlign;
+use r2cnn_ops::RoiAlign;
 
 pub use decode::{Grasp, decode_detections};
 pub use loss::{GcdLoss, RoiBatchTargets, gcd_loss};
@@ -140,7 +140,7 @@ impl RoiHeads {
         let [n, _, h, w] = features.dims();
         assert_eq!(n, boxes.len(), "one box list per image");
         let features = match &self.reduce {
-            Some(conv) => crate::conv::forward_relu(conv, features),
+            Some(conv) => r2cnn_ops::conv_layer::forward_relu(conv, features),
             None => features,
         };
         let c = features.dims()[1];

@@ -116,11 +116,11 @@ impl RpnHead {
     /// `[N, C, H, W] → objectness [N, H·W·A], deltas [N, H·W·A, 4]`
     pub fn forward(&self, features: Tensor<4>) -> RpnOutput {
         let [n, _, h, w] = features.dims();
-        let t = crate::conv::forward_relu(&self.conv, features);
-        let logits = crate::conv::forward(&self.cls_logits, t.clone()); // [N, A, H, W]
+        let t = r2cnn_ops::conv_layer::forward_relu(&self.conv, features);
+        let logits = r2cnn_ops::conv_layer::forward(&self.cls_logits, t.clone()); // [N, A, H, W]
         let a = logits.dims()[1];
         let objectness = logits.permute([0, 2, 3, 1]).reshape([n, h * w * a]);
-        let deltas = crate::conv::forward(&self.bbox_pred, t) // [N, A·4, H, W]
+        let deltas = r2cnn_ops::conv_layer::forward(&self.bbox_pred, t) // [N, A·4, H, W]
             .reshape([n, a, 4, h, w])
             .permute([0, 3, 4, 1, 2])
             .reshape([n, h * w * a, 4]);

@@ -206,7 +206,7 @@ fn fused_flex(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::{forward, forward_then};
+    use crate::conv_layer::{forward, forward_then};
     use burn::nn::PaddingConfig2d;
     use burn::nn::conv::Conv2dConfig;
     use burn::tensor::{Distribution, Tolerance};

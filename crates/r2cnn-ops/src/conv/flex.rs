@@ -24,7 +24,7 @@ use burn::tensor::ops::ConvOptions;
 
 use super::Then;
 use super::geometry::Geometry;
-use crate::ops::{contiguous, dims4, f32s, from_vec};
+use crate::{contiguous, dims4, f32s, from_vec};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -159,7 +159,7 @@ impl<const N: usize> Backward<Flex, N> for FusedUntracked {
 
 /// The fused ops on `Autodiff<Flex, C>`: `conv2d(x, weight)·scale + bias`, then `then`, in
 /// one output pass when nothing is tracked; otherwise the weight times the scale, the tracked
-/// op above, Burn's addition and [`crate::ops::relu`]'s op, each with its own backward step.
+/// op above, Burn's addition and [`crate::relu`]'s op, each with its own backward step.
 pub(crate) fn fused_autodiff<C: CheckpointStrategy>(
     x: FloatTensor<Autodiff<Flex, C>>,
     weight: FloatTensor<Autodiff<Flex, C>>,
@@ -185,7 +185,7 @@ pub(crate) fn fused_autodiff<C: CheckpointStrategy>(
         let s = <Ad<C> as FloatTensorOps<Ad<C>>>::float_reshape(s, [o, 1, 1, 1].into());
         let w = <Ad<C> as FloatTensorOps<Ad<C>>>::float_mul(w, s);
         let y = autodiff::<C>(x, w, b, options.clone());
-        let relu = <Ad<C> as crate::ops::extension::R2cnnOps>::relu_keeping_output;
+        let relu = <Ad<C> as crate::extension::R2cnnOps>::relu_keeping_output;
         match then {
             Then::Nothing => y,
             Then::Relu => relu(y),

@@ -115,7 +115,7 @@ fn window_class(count: usize, size: usize) -> usize {
 
 impl RoiAlign {
     /// Pools every box from one image's feature map: on flex through the
-    /// flex op (`ops::roi_align`) (plain loops over each box's taps), elsewhere through
+    /// flex op (`roi_align::flex`) (plain loops over each box's taps), elsewhere through
     /// the separable matrix products.
     ///
     /// # Shapes
@@ -126,7 +126,7 @@ impl RoiAlign {
         if boxes.is_empty() {
             return Tensor::zeros([0, c, self.out_h, self.out_w], &features.device());
         }
-        if crate::ops::supported(&features) {
+        if crate::supported(&features) {
             return flex::roi_align_flex(features, self.taps(boxes, [h, w]));
         }
         self.forward_products(features, boxes)

@@ -1,9 +1,9 @@
 //! RoIAlign of the RoI head (the three poolings 7x7, 3x11, 11x3, sampling ratio 2):
-//! `RoiAlign::forward` (on flex the `ops::roi_align` op; `FORWARD=products` takes the
+//! `RoiAlign::forward` (on flex the `roi_align` op; `FORWARD=products` takes the
 //! separable matrix products of other backends instead) against the `grid_sample_2d`
 //! formulation `RoiAlign::forward_grid_sample` they replaced, on the shapes the network uses.
 //!
-//! `cargo bench -p r2cnn-model --bench roi_align [-- RUNS]` prints, per case, the median and
+//! `cargo bench -p r2cnn-ops --bench roi_align [-- RUNS]` prints, per case, the median and
 //! min of RUNS timed runs (default 9, after 2 warm-up runs) for both and the ratio
 //! new / old. Cases:
 //! - inference, ResNet-50 at 512 px: 300 proposals on a `[1, 256, 32, 32]` map (forward only);
@@ -20,7 +20,7 @@ use burn::tensor::TensorData;
 use common::{runs_arg, time};
 use grasp_geom::AxisBox;
 use grasp_geom::rng::SplitMix64;
-use r2cnn_model::ops::RoiAlign;
+use r2cnn_ops::RoiAlign;
 
 const SHAPES: [[usize; 2]; 3] = [[7, 7], [3, 11], [11, 3]];
 
@@ -59,7 +59,7 @@ fn pool(features: &Tensor<4>, boxes: &[AxisBox], direct: bool) -> Tensor<2> {
 
 fn main() {
     let runs = runs_arg(9);
-    let threads = r2cnn_model::backend::threads();
+    let threads = r2cnn_ops::backend::threads();
     println!(
         "RoIAlign x3 (7x7, 3x11, 11x3, sampling 2), backend flex, {threads} threads, {runs} runs"
     );

@@ -2,7 +2,7 @@
 //! a driver, cubecl's CUDA binding panics in a worker thread ("Unable to dynamically load the
 //! cuda shared library"); `--device cuda` must instead fail with one line saying what is
 //! missing. Compiled into every build (it needs no CUDA to compile), so its errors are tested
-//! on machines without a GPU. Besides `ops::gemm`, the crate's only unsafe code: loading a
+//! on machines without a GPU. Besides `gemm`, the crate's only unsafe code: loading a
 //! library and calling two of its C functions.
 #![allow(unsafe_code)]
 

@@ -1,23 +1,30 @@
-//! The compute seam: one function per operation the network and its training run, each
-//! deciding here — never in model code — which kernel serves the tensor's backend:
+//! The compute under r2grasp's network: one function per operation the network and its
+//! training run, each deciding here — never in model code — which kernel serves the tensor's
+//! backend, and the devices those tensors live on.
 //!
 //! - [`conv2d`] (`conv/`): every convolution, with what follows it ([`Then`]); on flex the
 //!   shifted-tap op with its own backward pass and the fused output pass, elsewhere the
-//!   columns product or Burn's `conv2d`;
+//!   columns product or Burn's `conv2d`; [`conv_layer`] runs Burn's `Conv2d` layers through it;
 //! - [`relu`]: a ReLU keeping its output for the backward pass on flex, Burn's elsewhere;
 //! - [`max_pool2d`]: plain loops on flex outside autodiff graphs, Burn's otherwise;
 //! - [`RoiAlign::forward`] (`roi_align/`): the flex op (plain loops over each box's sparse
 //!   taps, its own backward pass), the separable matrix products elsewhere;
 //! - [`scale_add`]: `a·y + b·x (+ c·z)` in one pass in `y`'s buffer on flex (the
-//!   element-wise steps of train's SGD update, reached as `r2cnn_model::optim::scale_add`),
-//!   Burn's arithmetic elsewhere.
+//!   element-wise steps of train's SGD update), Burn's arithmetic elsewhere;
+//! - [`backend`]: devices by name (`--device cuda:1`, `wgpu:cpu`…), opened with clear errors
+//!   ([`cuda_driver`] asks the NVIDIA driver first).
 //!
 //! Only flex has the kernels (`Flex` and `Autodiff<Flex>`, f32), reached through one backend
 //! extension (`extension`); the matrix products go through a bounds-checked wrapper over the
-//! `gemm` crate (`gemm`, the seam's only unsafe code). Each op's tests sit beside it and run
-//! the kernel against the generic path.
+//! `gemm` crate (`gemm`). That wrapper and the driver probe are the workspace's only unsafe
+//! code. Each op's tests sit beside it and run the kernel against the
+//! generic path. The network itself (`r2cnn-model`) calls these functions and holds no
+//! kernel, no device code and no unsafe code.
 
+pub mod backend;
 pub mod conv;
+pub mod conv_layer;
+pub mod cuda_driver;
 mod extension;
 mod gemm;
 mod max_pool;

@@ -19,8 +19,8 @@ use rayon::prelude::*;
 use burn::backend::Dispatch;
 use burn::tensor::Tensor;
 
-use crate::ops::extension::R2cnnOps;
-use crate::ops::{contiguous, dims4, f32s, from_vec};
+use crate::extension::R2cnnOps;
+use crate::{contiguous, dims4, f32s, from_vec};
 
 type FlexTensor = FloatTensor<Flex>;
 

@@ -1,8 +1,8 @@
-//! Burn's `conv2d` against [`r2cnn_model::ops::conv2d_columns`] (im2col by slices + one
-//! matrix product) and [`r2cnn_model::ops::conv::tap_conv2d`] (the op with its own backward pass)
+//! Burn's `conv2d` against [`r2cnn_ops::conv2d_columns`] (im2col by slices + one
+//! matrix product) and [`r2cnn_ops::conv::tap_conv2d`] (the op with its own backward pass)
 //! on the convolutions of ResNet-50 C4 and the RPN at 512 px, batch 1.
 //!
-//! `cargo bench -p r2cnn-model --bench conv [-- RUNS]` prints, per layer shape, the median
+//! `cargo bench -p r2cnn-ops --bench conv [-- RUNS]` prints, per layer shape, the median
 //! of RUNS timed runs (default 7, after 2 warm-up runs) of the forward pass alone (conv2d and
 //! the op) and of forward + backward (gradients of input and weight; all three), and the
 //! ratios to conv2d.
@@ -17,12 +17,12 @@ use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Distribution, TensorData};
 use common::{runs_arg, time};
 use grasp_geom::rng::SplitMix64;
-use r2cnn_model::ops::conv::tap_conv2d;
-use r2cnn_model::ops::conv2d_columns;
+use r2cnn_ops::conv::tap_conv2d;
+use r2cnn_ops::conv2d_columns;
 
 fn main() {
     let runs = runs_arg(7);
-    let threads = r2cnn_model::backend::threads();
+    let threads = r2cnn_ops::backend::threads();
     println!("conv2d vs conv2d_columns, backend flex, {threads} threads, {runs} runs, batch 1");
     // (name, C_in, C_out, kernel, input side, stride, padding)
     let cases: [(&str, usize, usize, usize, usize, usize, usize); 9] = [

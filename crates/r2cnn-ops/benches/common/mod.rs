@@ -1,4 +1,5 @@
-//! Timing helpers shared by the r2cnn-model benches (`mod common;` in each).
+//! Timing helpers shared by the r2cnn-ops benches (`mod common;` in each) and r2cnn-model's
+//! inference bench (through `#[path]`).
 #![allow(dead_code)]
 
 use std::time::Instant;

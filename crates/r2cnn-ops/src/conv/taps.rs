@@ -27,7 +27,7 @@ use rayon::prelude::*;
 
 use super::Then;
 use super::geometry::Geometry;
-use crate::ops::gemm::{Threads, View, matmul};
+use crate::gemm::{Threads, View, matmul};
 
 /// Where each kernel tap's input lies in the phase planes of one image.
 #[derive(Debug, Clone, Copy)]

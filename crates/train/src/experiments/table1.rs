@@ -4,9 +4,9 @@
 //! one trained network per fold: the ablation trains 2 × 2 × 5 networks, not 4 × 2 × 5, and
 //! evaluates each with NMS off and on. Each (anchor setting, split, fold) is one run directory,
 //! `OUT/{a8,a4}-{image,object}/fold-N`; an invocation trains the ones its flags select, and
-//! the table is merged from every fold finished in `OUT` ([`crate::folds`]). So the 20
+//! the table is merged from every fold finished in `OUT` ([`super::folds`]). So the 20
 //! trainings can run as 20 jobs (one GPU each, a Slurm job array) into one shared folder, and
-//! `eval table1 --report --out OUT` prints the table of whatever has finished, missing folds
+//! `train table1 --report --out OUT` prints the table of whatever has finished, missing folds
 //! shown as missing.
 
 use std::fmt;
@@ -19,10 +19,10 @@ use detector::config::TrainConfig;
 use serde::Serialize;
 use serde_json::json;
 
-use crate::crossval::{CrossValidation, evaluate_fold, nms_suffix, train_fold};
-use crate::folds::{self, describe_missing, fold_dir};
-use crate::score::Protocol;
-use crate::write_atomic;
+use super::crossval::{CrossValidation, evaluate_fold, nms_suffix, train_fold};
+use super::folds::{self, describe_missing, fold_dir};
+use report::score::Protocol;
+use report::write_atomic;
 
 /// One row of the paper's Table 1.
 #[derive(Debug, Clone, PartialEq)]
@@ -164,7 +164,7 @@ validate_every = 0
 log_every = 1
 "#;
 
-/// What one `eval table1` invocation trains.
+/// What one `train table1` invocation trains.
 #[derive(Debug, Clone)]
 pub struct Table1Options {
     /// Dataset folder (ignored with `tiny`: the embedded data).

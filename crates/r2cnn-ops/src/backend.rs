@@ -21,7 +21,7 @@ pub fn threads() -> usize {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
-/// The crate features this build of the model was compiled with (`x86-v4` and the optional
+/// The crate features this build of the compute crate was compiled with (`x86-v4` and the optional
 /// backends), for benchmark reports.
 pub fn features() -> Vec<&'static str> {
     [

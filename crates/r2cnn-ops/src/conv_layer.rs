@@ -1,12 +1,12 @@
 //! The network's `Conv2d` layers through the compute seam: each layer's stride, padding
-//! (resolved as Burn's `Conv2d::forward` resolves it), dilation and groups become an
-//! [`ops::ConvSpec`], and [`ops::conv2d`] decides which kernel runs.
+//! (resolved as Burn's `Conv2d::forward` resolves it), dilation and groups become
+//! a [`ConvSpec`], and [`crate::conv2d`] decides which kernel runs.
 
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 
-use crate::ops::{self, ConvSpec, Then};
+use crate::{ConvSpec, Then, conv2d};
 
 /// `conv.forward(x)` with the layer's own weight and bias.
 pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
@@ -15,7 +15,7 @@ pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     forward_then(conv, x, weight, None, bias, Then::Nothing)
 }
 
-/// `relu(conv.forward(x))`, fused outside autodiff graphs on flex (see [`ops::conv2d`]).
+/// `relu(conv.forward(x))`, fused outside autodiff graphs on flex (see [`crate::conv2d`]).
 pub fn forward_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     // Weight before bias: Burn initialises parameters lazily, on first use, from one random
     // stream, so the order of `val()` calls decides a seeded model's values.
@@ -25,7 +25,7 @@ pub fn forward_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 }
 
 /// `then` applied to the convolution `conv` describes with `weight·scale` and `bias` in
-/// place of the layer's own (a frozen batch norm folded in, say): [`ops::conv2d`] with the
+/// place of the layer's own (a frozen batch norm folded in, say): [`crate::conv2d`] with the
 /// layer's [`spec`].
 pub fn forward_then(
     conv: &Conv2d,
@@ -36,7 +36,7 @@ pub fn forward_then(
     then: Then<Tensor<4>>,
 ) -> Tensor<4> {
     let [_, _, h, w] = x.dims();
-    ops::conv2d(x, weight, scale, bias, &spec(conv, h, w), then)
+    conv2d(x, weight, scale, bias, &spec(conv, h, w), then)
 }
 
 /// The layer's geometry on an `h x w` input.

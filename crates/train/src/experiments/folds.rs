@@ -11,10 +11,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use detector::RunLayout;
 use detector::config::TrainConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::write_atomic;
+use report::write_atomic;
 
 /// One fold's outcome.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -118,7 +119,7 @@ pub fn write_result(dir: &Path, suffix: &str, r: &FoldResult) -> Result<()> {
 
 /// The stored config of a run directory.
 pub fn stored_config(dir: &Path) -> Result<TrainConfig> {
-    let path = dir.join("config.toml");
+    let path = RunLayout::new(dir).config();
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     Ok(TrainConfig::from_stored(
@@ -138,7 +139,7 @@ pub fn first_stored_config(base: &Path) -> Result<Option<TrainConfig>> {
     let mut folds: Vec<usize> = entries
         .filter_map(|e| e.ok())
         .filter_map(|e| e.file_name().to_str()?.strip_prefix("fold-")?.parse().ok())
-        .filter(|&f| fold_dir(base, f).join("config.toml").is_file())
+        .filter(|&f| RunLayout::new(fold_dir(base, f)).config().is_file())
         .collect();
     folds.sort_unstable();
     folds
@@ -175,7 +176,7 @@ pub fn merge(
             continue;
         };
         let cfg = stored_config(&dir)?;
-        let cfg_path = dir.join("config.toml");
+        let cfg_path = RunLayout::new(&dir).config();
         if cfg.data.fold != fold || r.fold != fold {
             bail!(
                 "{}: a run of fold {} in the directory of fold {fold}",
@@ -194,7 +195,7 @@ pub fn merge(
                     cfg_path.display(),
                     first.data.fold,
                     fold_dir(base, first.data.fold)
-                        .join("config.toml")
+                        .join(RunLayout::CONFIG)
                         .display()
                 );
             }

@@ -2,23 +2,24 @@
 //!
 //! Each fold is one training run in `OUT/fold-N`. An invocation trains (or continues, or only
 //! re-evaluates) the folds it is given, then the report is merged from every fold finished in
-//! `OUT` ([`crate::folds`]), so folds trained by separate processes, GPUs or machines into one
+//! `OUT` ([`super::folds`]), so folds trained by separate processes, GPUs or machines into one
 //! shared folder make one report, with the missing ones named.
 
 use std::path::Path;
 use std::time::Instant;
 
+use crate::run::{RunOptions, run};
+use crate::run_dir::Start;
 use anyhow::{Context, Result, bail};
+use detector::RunLayout;
 use detector::config::TrainConfig;
 use detector::{Detector, Which};
 use serde::Serialize;
-use train::run::{RunOptions, run};
-use train::run_dir::Start;
 
-use crate::folds::{self, FoldResult, MergedFolds, MissingFold, describe_missing, fold_dir};
-use crate::runner::{EvalImages, evaluate};
-use crate::score::Protocol;
-use crate::write_atomic;
+use super::folds::{self, FoldResult, MergedFolds, MissingFold, describe_missing, fold_dir};
+use report::runner::{EvalImages, evaluate};
+use report::score::Protocol;
+use report::write_atomic;
 
 /// Mean and standard deviation over the finished folds.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -43,7 +44,7 @@ pub struct CrossValidation {
 pub fn train_fold(cfg: &TrainConfig, dir: &Path, quiet: bool) -> Result<f64> {
     // A fold already started (config.toml written, even before its first checkpoint) is
     // continued; `run` starts it over from its own config when no checkpoint came yet.
-    let resume = dir.join("config.toml").is_file();
+    let resume = RunLayout::new(dir).config().is_file();
     if resume {
         let stored = folds::stored_config(dir)?;
         if stored != *cfg {
@@ -169,7 +170,7 @@ fn merge_split(out: &Path, cfg: &TrainConfig) -> Result<MergedFolds> {
     })
 }
 
-/// Merges the folds finished in `out` without training anything (`eval crossval --report`):
+/// Merges the folds finished in `out` without training anything (`train crossval --report`):
 /// the split, fold count and protocol are the stored runs'.
 pub fn crossval_report(out: &Path) -> Result<CrossValidation> {
     let cfg = folds::first_stored_config(out)?.with_context(|| {
