@@ -155,9 +155,9 @@ fn checkpoint_from_a_different_architecture() {
     // The weights of the ci-smoke network into a ResNet-34 with other head widths.
     let other = cfg
         .clone()
-        .set("model.backbone=resnet34")
+        .set("model.backbone.depth=resnet34")
         .unwrap()
-        .set("model.hidden=64")
+        .set("model.roi_heads.hidden=64")
         .unwrap();
     let device = burn::prelude::Device::flex();
     let fresh = detector::network::init_model(&other, &device, None);
@@ -235,7 +235,8 @@ fn checkpoint_that_cannot_be_written_keeps_the_good_one() {
     .write(&last)
     .unwrap();
     let good = std::fs::read(&last).unwrap();
-    std::fs::create_dir(out.path().join("last.ckpt.tmp")).unwrap();
+    // A folder where the checkpoint's temporary file would go: the write fails.
+    std::fs::create_dir(detector::layout::temporary_path(&last)).unwrap();
     let e = format!("{:#}", run(&cfg, &opts(true)).unwrap_err());
     assert!(e.contains("last.ckpt"), "{e}");
     assert_eq!(

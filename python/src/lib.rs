@@ -420,7 +420,7 @@ impl PyDetector {
             d.source()
                 .map_or_else(|| "in memory".into(), |p| p.display().to_string()),
             d.backend(),
-            d.config().model.backbone.torchvision_name()
+            d.config().model.net.backbone.depth.torchvision_name()
         )
     }
 }

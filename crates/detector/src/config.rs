@@ -9,7 +9,7 @@
 use cornell_data::DatasetFormat;
 use cornell_data::depth::InputKind;
 use cornell_data::split::SplitKind;
-use r2cnn_model::{R2cnnConfig, ResNetDepth};
+use r2cnn_model::R2cnnConfig;
 use r2cnn_ops::backend::DeviceSpec;
 use serde::{Deserialize, Serialize};
 use toml::Value;
@@ -56,107 +56,85 @@ pub struct DataConfig {
     pub max_test_images: usize,
 }
 
-/// Network settings: the part of `R2cnnConfig` a user tunes, flat. Their defaults are
-/// `R2cnnConfig`'s own (see [`ModelConfig::default`]), written once, in the model crate.
+/// Network settings: the network's own config ([`R2cnnConfig`], its sections
+/// `[model.backbone]`, `[model.anchors]`, `[model.rpn]`, `[model.roi_heads]` and the keys
+/// `model.lambda_*`, `model.inclined_nms`), whose defaults are written once, on its types in
+/// the model crate, and the ImageNet weights to start from. `model.backbone.in_channels`
+/// follows `data.input` (see [`TrainConfig::overlay_toml`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct ModelConfig {
-    /// `resnet18`, `resnet34`, `resnet50` or `resnet101`.
-    #[serde(with = "backbone_name")]
-    pub backbone: ResNetDepth,
-    /// Trainable C4 stages from the top (0..=4).
-    pub trainable_layers: usize,
-    /// 0: frozen batch norm (torchvision, for ImageNet weights); N: group norm with N groups,
-    /// trained (for training from random weights).
-    pub norm_groups: usize,
     /// torchvision ImageNet checkpoint (.pth/.safetensors); empty = random initialisation.
     pub weights: String,
-    /// Anchor scales in units of 16 px.
-    pub anchor_scales: Vec<f64>,
-    /// Anchor aspect ratios h/w.
-    pub anchor_ratios: Vec<f64>,
-    /// Inclined NMS at inference.
-    pub inclined_nms: bool,
-    /// Channels after the 1x1 reduction in the RoI head.
-    pub reduce_channels: usize,
-    /// Width of the RoI head's fully connected layers.
-    pub hidden: usize,
-    /// RPN proposals kept after NMS in training.
-    pub rpn_post_nms_top_n_train: usize,
-    /// RPN proposals kept after NMS at inference.
-    pub rpn_post_nms_top_n_test: usize,
-    /// Anchors sampled per image.
-    pub rpn_batch_size_per_image: usize,
-    /// Proposals sampled per image.
-    pub roi_batch_size_per_image: usize,
-    /// Largest share of grasp (positive) proposals among the sampled ones.
-    pub roi_positive_fraction: f64,
-    /// RPN proposals kept before NMS in training (by objectness).
-    pub rpn_pre_nms_top_n_train: usize,
-    /// RPN proposals kept before NMS at inference.
-    pub rpn_pre_nms_top_n_test: usize,
-    /// IoU above which the RPN's NMS suppresses a proposal.
-    pub rpn_nms_thresh: f64,
-    /// Anchors at or above this IoU with a ground-truth box are positive.
-    pub rpn_fg_iou_thresh: f64,
-    /// Anchors below this IoU with every ground-truth box are negative.
-    pub rpn_bg_iou_thresh: f64,
-    /// Largest share of positive anchors among the sampled ones.
-    pub rpn_positive_fraction: f64,
-    /// Proposals at or above this IoU with a ground-truth box are grasps.
-    pub roi_fg_iou_thresh: f64,
-    /// Proposals below this IoU with every ground-truth box are background.
-    pub roi_bg_iou_thresh: f64,
-    /// Detections below this grasp probability are dropped at inference.
-    pub score_thresh: f64,
-    /// Rotated IoU above which inclined NMS suppresses a detection.
-    pub nms_thresh: f64,
-    /// Detections kept per image.
-    pub detections_per_img: usize,
-    /// λ1: weight of the RPN box loss.
-    pub lambda_rpn_reg: f64,
-    /// λ2: weight of the axis-aligned box loss.
-    pub lambda_hbox: f64,
-    /// λ3: weight of the inclined box loss.
-    pub lambda_rbox: f64,
+    /// The network.
+    #[serde(flatten)]
+    pub net: R2cnnConfig,
 }
 
 impl Default for ModelConfig {
-    /// `R2cnnConfig::new()`'s values (the paper's network), without ImageNet weights.
+    /// `R2cnnConfig::new()` (the paper's network), without ImageNet weights.
     fn default() -> Self {
-        let net = R2cnnConfig::new();
-        let (b, rpn, roi) = (&net.backbone, &net.rpn, &net.roi_heads);
         ModelConfig {
-            backbone: b.depth,
-            trainable_layers: b.trainable_layers,
-            norm_groups: b.norm_groups,
             weights: String::new(),
-            anchor_scales: net.anchors.scales.clone(),
-            anchor_ratios: net.anchors.ratios.clone(),
-            inclined_nms: net.inclined_nms,
-            reduce_channels: roi.reduce_channels,
-            hidden: roi.hidden,
-            rpn_post_nms_top_n_train: rpn.post_nms_top_n_train,
-            rpn_post_nms_top_n_test: rpn.post_nms_top_n_test,
-            rpn_batch_size_per_image: rpn.batch_size_per_image,
-            roi_batch_size_per_image: roi.batch_size_per_image,
-            roi_positive_fraction: roi.positive_fraction,
-            rpn_pre_nms_top_n_train: rpn.pre_nms_top_n_train,
-            rpn_pre_nms_top_n_test: rpn.pre_nms_top_n_test,
-            rpn_nms_thresh: rpn.nms_thresh,
-            rpn_fg_iou_thresh: rpn.fg_iou_thresh,
-            rpn_bg_iou_thresh: rpn.bg_iou_thresh,
-            rpn_positive_fraction: rpn.positive_fraction,
-            roi_fg_iou_thresh: roi.fg_iou_thresh,
-            roi_bg_iou_thresh: roi.bg_iou_thresh,
-            score_thresh: roi.score_thresh,
-            nms_thresh: roi.nms_thresh,
-            detections_per_img: roi.detections_per_img,
-            lambda_rpn_reg: net.lambda_rpn_reg,
-            lambda_hbox: net.lambda_hbox,
-            lambda_rbox: net.lambda_rbox,
+            net: R2cnnConfig::new(),
         }
     }
+}
+
+/// The `[model]` keys of configs written before the network's own config types were the
+/// TOML's sections, each with the dotted key (below `model.`) it became. Files and `--set`
+/// in these keys are read as the new ones, with a warning saying how to update them; stored
+/// configs (run directories, checkpoints) are read as the new ones silently.
+pub const FLAT_MODEL_KEYS: [(&str, &str); 23] = [
+    ("backbone", "backbone.depth"),
+    ("trainable_layers", "backbone.trainable_layers"),
+    ("norm_groups", "backbone.norm_groups"),
+    ("anchor_scales", "anchors.scales"),
+    ("anchor_ratios", "anchors.ratios"),
+    ("reduce_channels", "roi_heads.reduce_channels"),
+    ("hidden", "roi_heads.hidden"),
+    ("rpn_pre_nms_top_n_train", "rpn.pre_nms_top_n_train"),
+    ("rpn_post_nms_top_n_train", "rpn.post_nms_top_n_train"),
+    ("rpn_pre_nms_top_n_test", "rpn.pre_nms_top_n_test"),
+    ("rpn_post_nms_top_n_test", "rpn.post_nms_top_n_test"),
+    ("rpn_batch_size_per_image", "rpn.batch_size_per_image"),
+    ("rpn_positive_fraction", "rpn.positive_fraction"),
+    ("rpn_nms_thresh", "rpn.nms_thresh"),
+    ("rpn_fg_iou_thresh", "rpn.fg_iou_thresh"),
+    ("rpn_bg_iou_thresh", "rpn.bg_iou_thresh"),
+    ("roi_batch_size_per_image", "roi_heads.batch_size_per_image"),
+    ("roi_positive_fraction", "roi_heads.positive_fraction"),
+    ("roi_fg_iou_thresh", "roi_heads.fg_iou_thresh"),
+    ("roi_bg_iou_thresh", "roi_heads.bg_iou_thresh"),
+    ("score_thresh", "roi_heads.score_thresh"),
+    ("nms_thresh", "roi_heads.nms_thresh"),
+    ("detections_per_img", "roi_heads.detections_per_img"),
+];
+
+/// Moves the flat `[model]` keys of `overlay` to their sections ([`FLAT_MODEL_KEYS`]),
+/// returning one line per key moved (`model.OLD` is now `model.NEW`).
+fn migrate_flat_model_keys(overlay: &mut Value) -> Vec<String> {
+    let Some(Value::Table(model)) = overlay.as_table_mut().and_then(|t| t.get_mut("model")) else {
+        return Vec::new();
+    };
+    let mut notes = Vec::new();
+    for (old, new) in FLAT_MODEL_KEYS {
+        // `backbone` is both an old key (a string) and a new section (a table).
+        if old == "backbone" && matches!(model.get(old), Some(Value::Table(_)) | None) {
+            continue;
+        }
+        let Some(v) = model.remove(old) else {
+            continue;
+        };
+        let (section, key) = new.split_once('.').expect("moved keys are in a section");
+        let table = model
+            .entry(section)
+            .or_insert_with(|| Value::Table(toml::Table::new()));
+        if let Value::Table(t) = table {
+            t.insert(key.to_string(), v);
+        }
+        notes.push(format!("`model.{old}` is now `model.{new}`"));
+    }
+    notes
 }
 
 /// Optimiser settings.
@@ -285,31 +263,6 @@ mod by_name {
     }
 }
 
-/// serde for `model.backbone` as torchvision's name (`resnet50`), the names
-/// [`ResNetDepth::from_torchvision_name`] accepts.
-mod backbone_name {
-    use r2cnn_model::ResNetDepth;
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(v: &ResNetDepth, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(v.torchvision_name())
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<ResNetDepth, D::Error> {
-        let name = String::deserialize(d)?;
-        ResNetDepth::from_torchvision_name(&name).ok_or_else(|| {
-            let names: Vec<&str> = ResNetDepth::ALL
-                .iter()
-                .map(|d| d.torchvision_name())
-                .collect();
-            serde::de::Error::custom(format!(
-                "unknown backbone `{name}`: expected one of {}",
-                names.join(", ")
-            ))
-        })
-    }
-}
-
 /// A config problem, naming the dotted key and where it came from.
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -376,6 +329,19 @@ fn plural(v: &Value) -> &'static str {
         Value::Datetime(_) => "datetimes",
         Value::Array(_) => "arrays",
         Value::Table(_) => "tables",
+    }
+}
+
+/// A deserialisation error on one line, the dotted key (below `prefix`) first: toml puts
+/// the key on a line of its own ("…\nin `backbone.depth`").
+fn key_message(e: &toml::de::Error, prefix: &str) -> String {
+    let text = e.to_string();
+    let text = text.trim_end();
+    match text.rsplit_once("\nin `") {
+        Some((message, key)) => {
+            format!("`{prefix}{}`: {}", key.trim_end_matches('`'), message.trim())
+        }
+        None => text.replace('\n', " "),
     }
 }
 
@@ -448,31 +414,70 @@ impl TrainConfig {
     }
 
     fn from_tree(tree: Value) -> Result<Self, ConfigError> {
-        tree.try_into().map_err(|e: toml::de::Error| {
-            // toml puts the key on a line of its own ("…\nin `model.backbone`"): one line,
-            // the key first.
-            let text = e.to_string();
-            let text = text.trim_end();
-            ConfigError::Invalid(match text.rsplit_once("\nin `") {
-                Some((message, key)) => {
-                    format!("`{}`: {}", key.trim_end_matches('`'), message.trim())
-                }
-                None => text.replace('\n', " "),
+        // The network's sections are flattened into `[model]`, and serde reports an error
+        // inside a flattened value at `model`: the network's own config alone names the key.
+        let network_error = || {
+            let mut model = tree.get("model")?.as_table()?.clone();
+            model.remove("weights");
+            Value::Table(model)
+                .try_into::<R2cnnConfig>()
+                .err()
+                .map(|e| key_message(&e, "model."))
+        };
+        tree.clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                ConfigError::Invalid(network_error().unwrap_or_else(|| key_message(&e, "")))
             })
-        })
     }
 
-    /// Applies a TOML document as an overlay; `source` names it in errors.
+    /// Applies a TOML document as an overlay; `source` names it in errors. Keys of the
+    /// flat `[model]` of earlier versions are read as their new dotted keys, with a warning
+    /// on stderr saying how to update the file ([`FLAT_MODEL_KEYS`]).
     pub fn overlay_toml(&self, text: &str, source: &str) -> Result<Self, ConfigError> {
+        self.overlay_text(text, source, true)
+    }
+
+    fn overlay_text(&self, text: &str, source: &str, warn: bool) -> Result<Self, ConfigError> {
         let overlay: Value = toml::from_str::<toml::Table>(text)
             .map(Value::Table)
             .map_err(|e| ConfigError::Syntax {
                 source_name: source.into(),
                 message: e.to_string().trim_end().replace('\n', " "),
             })?;
+        self.apply(overlay, source, warn)
+    }
+
+    /// Merges `overlay` (migrated from the flat `[model]` keys) into this config, strictly,
+    /// then derives `model.backbone.in_channels` from `data.input`: an overlay that sets it
+    /// to anything else is refused.
+    fn apply(&self, mut overlay: Value, source: &str, warn: bool) -> Result<Self, ConfigError> {
+        for note in migrate_flat_model_keys(&mut overlay) {
+            if warn {
+                eprintln!("warning: {source}: {note} (read as that; update the config)");
+            }
+        }
+        let channels_given = overlay
+            .get("model")
+            .and_then(|m| m.get("backbone"))
+            .and_then(|b| b.get("in_channels"))
+            .and_then(Value::as_integer);
         let mut tree = self.tree();
         merge(&mut tree, &overlay, "", source)?;
-        Self::from_tree(tree)
+        let mut cfg = Self::from_tree(tree)?;
+        let channels = cfg.data.input.channels();
+        if let Some(given) = channels_given
+            && given != channels as i64
+        {
+            return Err(ConfigError::Invalid(format!(
+                "{source}: `model.backbone.in_channels` = {given}, but `data.input` = \"{}\" \
+                 reads {channels} channels: the network's input channels follow data.input \
+                 (set that instead)",
+                cfg.data.input
+            )));
+        }
+        cfg.model.net.backbone.in_channels = channels;
+        Ok(cfg)
     }
 
     /// Applies a TOML file as an overlay (see [`TrainConfig::overlay_toml`]); errors name
@@ -486,23 +491,27 @@ impl TrainConfig {
     }
 
     /// A config stored by an earlier run (`config.toml`, a checkpoint's header): the defaults
-    /// overlaid with it, strictly, after the migrations of keys added since it was written —
-    /// a key it lacks gets its documented default, except:
+    /// overlaid with it, strictly, after the migrations of keys renamed or added since it was
+    /// written (silently: a stored config is not the user's to update) — flat `[model]` keys
+    /// are read as their sections' ([`FLAT_MODEL_KEYS`]), and a key it lacks gets its
+    /// documented default, except:
     ///
-    /// - `model.rpn_pre_nms_top_n_train` (added with the other tunable thresholds): before
-    ///   it existed the RPN kept `model.rpn_post_nms_top_n_train` proposals before NMS in
-    ///   training, so a stored config without it gets that value, not the default 2000.
+    /// - `model.rpn.pre_nms_top_n_train` (added with the other tunable thresholds): before
+    ///   it existed the RPN kept `post_nms_top_n_train` proposals before NMS in training, so
+    ///   a stored config without it gets that value, not the default 2000.
     pub fn from_stored(text: &str, source: &str) -> Result<Self, ConfigError> {
-        let mut cfg = Self::default().overlay_toml(text, source)?;
+        let mut cfg = Self::default().overlay_text(text, source, false)?;
         let stored: toml::Table = toml::from_str(text).unwrap_or_default();
-        let has = |section: &str, key: &str| {
-            stored
-                .get(section)
-                .and_then(Value::as_table)
-                .is_some_and(|t| t.contains_key(key))
-        };
-        if !has("model", "rpn_pre_nms_top_n_train") {
-            cfg.model.rpn_pre_nms_top_n_train = cfg.model.rpn_post_nms_top_n_train.max(1);
+        let model = stored.get("model").and_then(Value::as_table);
+        let has_pre_nms = model.is_some_and(|m| {
+            m.contains_key("rpn_pre_nms_top_n_train")
+                || m.get("rpn")
+                    .and_then(Value::as_table)
+                    .is_some_and(|r| r.contains_key("pre_nms_top_n_train"))
+        });
+        if !has_pre_nms {
+            let rpn = &mut cfg.model.net.rpn;
+            rpn.pre_nms_top_n_train = rpn.post_nms_top_n_train.max(1);
         }
         Ok(cfg)
     }
@@ -535,9 +544,7 @@ impl TrainConfig {
             t.insert(part.to_string(), overlay);
             overlay = Value::Table(t);
         }
-        let mut tree = self.tree();
-        merge(&mut tree, &overlay, "", &source)?;
-        Self::from_tree(tree)
+        self.apply(overlay, &source, true)
     }
 
     /// The test transform (centre crop `data.crop` with `data.test_pad`, resized to
@@ -565,10 +572,11 @@ impl TrainConfig {
                 self.data.fold, self.data.num_folds
             ));
         }
-        if self.model.trainable_layers > 4 {
+        let net = &self.model.net;
+        if net.backbone.trainable_layers > 4 {
             return bad(format!(
-                "model.trainable_layers is {}, expected 0..=4",
-                self.model.trainable_layers
+                "model.backbone.trainable_layers is {}, expected 0..=4",
+                net.backbone.trainable_layers
             ));
         }
         if self.data.copies == 0 || self.optim.batch_size == 0 || self.optim.epochs == 0 {
@@ -577,45 +585,45 @@ impl TrainConfig {
         if !(self.optim.lr > 0.0 && self.optim.lr.is_finite()) {
             return bad(format!("optim.lr must be positive, got {}", self.optim.lr));
         }
-        if self.model.anchor_scales.is_empty() || self.model.anchor_ratios.is_empty() {
-            return bad("model.anchor_scales and model.anchor_ratios must not be empty".into());
+        if net.anchors.scales.is_empty() || net.anchors.ratios.is_empty() {
+            return bad("model.anchors.scales and model.anchors.ratios must not be empty".into());
         }
-        let m = &self.model;
+        let (rpn, roi) = (&net.rpn, &net.roi_heads);
         for (key, f) in [
-            ("roi_positive_fraction", m.roi_positive_fraction),
-            ("rpn_positive_fraction", m.rpn_positive_fraction),
+            ("roi_heads.positive_fraction", roi.positive_fraction),
+            ("rpn.positive_fraction", rpn.positive_fraction),
         ] {
             if !(f > 0.0 && f <= 1.0) {
                 return bad(format!("model.{key} must be in (0, 1], got {f}"));
             }
         }
         for (key, v) in [
-            ("rpn_nms_thresh", m.rpn_nms_thresh),
-            ("rpn_fg_iou_thresh", m.rpn_fg_iou_thresh),
-            ("rpn_bg_iou_thresh", m.rpn_bg_iou_thresh),
-            ("roi_fg_iou_thresh", m.roi_fg_iou_thresh),
-            ("roi_bg_iou_thresh", m.roi_bg_iou_thresh),
-            ("score_thresh", m.score_thresh),
-            ("nms_thresh", m.nms_thresh),
+            ("rpn.nms_thresh", rpn.nms_thresh),
+            ("rpn.fg_iou_thresh", rpn.fg_iou_thresh),
+            ("rpn.bg_iou_thresh", rpn.bg_iou_thresh),
+            ("roi_heads.fg_iou_thresh", roi.fg_iou_thresh),
+            ("roi_heads.bg_iou_thresh", roi.bg_iou_thresh),
+            ("roi_heads.score_thresh", roi.score_thresh),
+            ("roi_heads.nms_thresh", roi.nms_thresh),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return bad(format!("model.{key} must be in [0, 1], got {v}"));
             }
         }
         for (stage, bg, fg) in [
-            ("rpn", m.rpn_bg_iou_thresh, m.rpn_fg_iou_thresh),
-            ("roi", m.roi_bg_iou_thresh, m.roi_fg_iou_thresh),
+            ("rpn", rpn.bg_iou_thresh, rpn.fg_iou_thresh),
+            ("roi_heads", roi.bg_iou_thresh, roi.fg_iou_thresh),
         ] {
             if bg > fg {
                 return bad(format!(
-                    "model.{stage}_bg_iou_thresh ({bg}) must not exceed model.{stage}_fg_iou_thresh ({fg})"
+                    "model.{stage}.bg_iou_thresh ({bg}) must not exceed model.{stage}.fg_iou_thresh ({fg})"
                 ));
             }
         }
         for (key, v) in [
-            ("lambda_rpn_reg", m.lambda_rpn_reg),
-            ("lambda_hbox", m.lambda_hbox),
-            ("lambda_rbox", m.lambda_rbox),
+            ("lambda_rpn_reg", net.lambda_rpn_reg),
+            ("lambda_hbox", net.lambda_hbox),
+            ("lambda_rbox", net.lambda_rbox),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return bad(format!("model.{key} must be a finite weight >= 0, got {v}"));
@@ -637,6 +645,7 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use r2cnn_model::ResNetDepth;
 
     #[test]
     fn defaults_are_the_papers_and_round_trip() {
@@ -651,8 +660,10 @@ mod tests {
             (0.001, 0.9, 0.0005, 0.0)
         );
         assert_eq!(c.data.copies, 25);
-        assert_eq!(c.model.anchor_scales, vec![4.0, 8.0, 16.0, 32.0]);
-        assert!(c.model.inclined_nms);
+        assert_eq!(c.model.net.anchors.scales, vec![4.0, 8.0, 16.0, 32.0]);
+        assert!(c.model.net.inclined_nms);
+        // The network's defaults are its own config's, not copies.
+        assert_eq!(c.model.net, R2cnnConfig::new());
         let back = TrainConfig::default()
             .overlay_toml(&c.to_toml(), "resolved.toml")
             .unwrap();
@@ -664,25 +675,27 @@ mod tests {
     fn partial_overlays_and_set() {
         let c = TrainConfig::default()
             .overlay_toml(
-                "[optim]\nepochs = 3\nlr = 1\n[model]\nanchor_scales = [8, 16, 32]\n",
+                "[optim]\nepochs = 3\nlr = 1\n[model.anchors]\nscales = [8, 16, 32]\n",
                 "small.toml",
             )
             .unwrap();
         assert_eq!(c.optim.epochs, 3);
         assert_eq!(c.optim.lr, 1.0); // integer accepted for a float
-        assert_eq!(c.model.anchor_scales, vec![8.0, 16.0, 32.0]);
+        assert_eq!(c.model.net.anchors.scales, vec![8.0, 16.0, 32.0]);
         assert_eq!(c.optim.momentum, 0.9); // untouched keys keep their defaults
         let c = c
             .set("model.inclined_nms=false")
             .unwrap()
             .set("data.split = object")
             .unwrap();
-        assert!(!c.model.inclined_nms);
+        assert!(!c.model.net.inclined_nms);
         assert_eq!(c.data.split, SplitKind::Object);
         // Named values name the key and the accepted names on one line.
         assert_eq!(
-            c.set("model.backbone=resnet51").unwrap_err().to_string(),
-            "config: `model.backbone`: unknown backbone `resnet51`: expected one of resnet18, resnet34, resnet50, resnet101"
+            c.set("model.backbone.depth=resnet51")
+                .unwrap_err()
+                .to_string(),
+            "config: `model.backbone.depth`: unknown backbone `resnet51`: expected one of resnet18, resnet34, resnet50, resnet101"
         );
     }
 
@@ -724,10 +737,10 @@ mod tests {
                 .contains("expected key=value")
         );
         assert_eq!(
-            d.set("model.anchor_scales=[\"a\"]")
+            d.set("model.anchors.scales=[\"a\"]")
                 .unwrap_err()
                 .to_string(),
-            "--set model.anchor_scales=[\"a\"]: config key `model.anchor_scales` expects an array of numbers, got an array holding a string"
+            "--set model.anchors.scales=[\"a\"]: config key `model.anchors.scales` expects an array of numbers, got an array holding a string"
         );
         let e = d
             .set("data.fold=6")
@@ -738,6 +751,76 @@ mod tests {
         assert_eq!(
             e,
             "config: data.fold 6 is out of range: folds are numbered 1 to 5"
+        );
+    }
+
+    /// Configs in the flat `[model]` keys of earlier versions (these are `configs/cpu-small.toml`'s
+    /// and a checkpoint's of 2026-12-17) read as the sections they became.
+    #[test]
+    fn flat_model_keys_read_as_their_sections() {
+        let flat = "[model]\nbackbone = \"resnet18\"\ntrainable_layers = 4\nnorm_groups = 32\n\
+                    anchor_scales = [2.0, 4.0, 8.0]\nreduce_channels = 64\nhidden = 256\n\
+                    rpn_post_nms_top_n_train = 300\nrpn_nms_thresh = 0.6\nroi_fg_iou_thresh = 0.4\n\
+                    roi_bg_iou_thresh = 0.4\nscore_thresh = 0.01\ninclined_nms = false\n";
+        let nested = "[model]\ninclined_nms = false\n[model.backbone]\ndepth = \"resnet18\"\n\
+                      trainable_layers = 4\nnorm_groups = 32\n[model.anchors]\nscales = [2.0, 4.0, 8.0]\n\
+                      [model.rpn]\npost_nms_top_n_train = 300\nnms_thresh = 0.6\n\
+                      [model.roi_heads]\nreduce_channels = 64\nhidden = 256\nfg_iou_thresh = 0.4\n\
+                      bg_iou_thresh = 0.4\nscore_thresh = 0.01\n";
+        let d = TrainConfig::default();
+        let a = d.overlay_toml(flat, "old.toml").unwrap();
+        let b = d.overlay_toml(nested, "new.toml").unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.model.net.backbone.depth, ResNetDepth::R18);
+        assert_eq!(a.model.net.rpn.nms_thresh, 0.6);
+        // --set in a flat key too, and a stored config (silently).
+        assert_eq!(
+            d.set("model.rpn_nms_thresh=0.6")
+                .unwrap()
+                .model
+                .net
+                .rpn
+                .nms_thresh,
+            0.6
+        );
+        let stored = TrainConfig::from_stored(flat, "last.ckpt").unwrap();
+        // Stored before `rpn_pre_nms_top_n_train` existed: pre-NMS as post-NMS, as then.
+        assert_eq!(stored.model.net.rpn.pre_nms_top_n_train, 300);
+        let mut expect = a.clone();
+        expect.model.net.rpn.pre_nms_top_n_train = 300;
+        assert_eq!(stored, expect);
+        // A stored config of today round-trips.
+        assert_eq!(
+            TrainConfig::from_stored(&b.to_toml(), "config.toml").unwrap(),
+            b
+        );
+    }
+
+    /// `model.backbone.in_channels` follows `data.input`; a config that says otherwise is
+    /// refused, naming both.
+    #[test]
+    fn input_channels_follow_data_input() {
+        let d = TrainConfig::default();
+        let c = d.set("data.input=rgbd").unwrap();
+        assert_eq!(c.model.net.backbone.in_channels, 4);
+        assert_eq!(
+            c.set("data.input=depth")
+                .unwrap()
+                .model
+                .net
+                .backbone
+                .in_channels,
+            1
+        );
+        // Its own resolved TOML (which spells in_channels) reads back.
+        assert_eq!(d.overlay_toml(&c.to_toml(), "config.toml").unwrap(), c);
+        assert_eq!(
+            d.set("model.backbone.in_channels=4")
+                .unwrap_err()
+                .to_string(),
+            "config: --set model.backbone.in_channels=4: `model.backbone.in_channels` = 4, but \
+             `data.input` = \"rgb\" reads 3 channels: the network's input channels follow \
+             data.input (set that instead)"
         );
     }
 }

@@ -112,6 +112,15 @@ impl RunLayout {
     }
 }
 
+/// The temporary file [`write_atomic_keeping`] writes `path` through, beside it:
+/// `.NAME.tmpPID`, so that processes writing into one shared folder never share one.
+pub fn temporary_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
+}
+
 /// A failed atomic write: the file it was writing or renaming, and why.
 #[derive(Debug)]
 pub struct WriteError {
@@ -129,8 +138,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 
 /// Writes a file atomically, keeping the one it replaces as `previous` when given:
 ///
-/// 1. `fill` writes a temporary file beside `path` (`.NAME.tmpPID`, so that processes
-///    writing into one shared folder never share a temporary file), which is synced to disk;
+/// 1. `fill` writes a temporary file beside `path` ([`temporary_path`]), which is synced to
+///    disk;
 ///    on failure (a full disk) it is removed, and `path` is untouched;
 /// 2. the file at `path` (if any) is renamed to `previous`;
 /// 3. the temporary file is renamed to `path`, and the folder is synced so that the renames
@@ -151,10 +160,7 @@ pub fn write_atomic_keeping(
     if let Some(d) = dir {
         std::fs::create_dir_all(d).map_err(err(d))?;
     }
-    let name = path
-        .file_name()
-        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
+    let tmp = temporary_path(path);
     let written = std::fs::File::create(&tmp).and_then(|mut f| {
         fill(&mut f)?;
         f.sync_all()

@@ -7,59 +7,17 @@ use anyhow::{Result, bail};
 use burn::prelude::*;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::Bytes;
-use r2cnn_model::anchors::AnchorConfig;
-use r2cnn_model::roi_heads::RoiHeadsConfig;
-use r2cnn_model::rpn::RpnConfig;
-use r2cnn_model::{R2cnn, R2cnnConfig, ResNetC4Config};
+use r2cnn_model::{R2cnn, R2cnnConfig};
 
 use crate::checkpoint::Checkpoint;
 use crate::config::TrainConfig;
 
-/// The network a config describes: `R2cnnConfig` with every `[model]` key applied.
+/// The network a config describes: its `[model]` sections, the input channels those of
+/// `data.input` (which the config's overlays keep them equal to).
 pub fn model_config(cfg: &TrainConfig) -> R2cnnConfig {
-    let m = &cfg.model;
-    let net = R2cnnConfig::new();
-    R2cnnConfig {
-        backbone: ResNetC4Config {
-            depth: m.backbone,
-            trainable_layers: m.trainable_layers,
-            norm_groups: m.norm_groups,
-            in_channels: cfg.data.input.channels(),
-        },
-        anchors: AnchorConfig {
-            scales: m.anchor_scales.clone(),
-            ratios: m.anchor_ratios.clone(),
-            ..net.anchors
-        },
-        rpn: RpnConfig {
-            pre_nms_top_n_train: m.rpn_pre_nms_top_n_train,
-            post_nms_top_n_train: m.rpn_post_nms_top_n_train,
-            pre_nms_top_n_test: m.rpn_pre_nms_top_n_test,
-            post_nms_top_n_test: m.rpn_post_nms_top_n_test,
-            nms_thresh: m.rpn_nms_thresh,
-            fg_iou_thresh: m.rpn_fg_iou_thresh,
-            bg_iou_thresh: m.rpn_bg_iou_thresh,
-            batch_size_per_image: m.rpn_batch_size_per_image,
-            positive_fraction: m.rpn_positive_fraction,
-            ..net.rpn
-        },
-        roi_heads: RoiHeadsConfig {
-            reduce_channels: m.reduce_channels,
-            hidden: m.hidden,
-            fg_iou_thresh: m.roi_fg_iou_thresh,
-            bg_iou_thresh: m.roi_bg_iou_thresh,
-            batch_size_per_image: m.roi_batch_size_per_image,
-            positive_fraction: m.roi_positive_fraction,
-            score_thresh: m.score_thresh,
-            nms_thresh: m.nms_thresh,
-            detections_per_img: m.detections_per_img,
-            ..net.roi_heads
-        },
-        lambda_rpn_reg: m.lambda_rpn_reg,
-        lambda_hbox: m.lambda_hbox,
-        lambda_rbox: m.lambda_rbox,
-        inclined_nms: m.inclined_nms,
-    }
+    let mut net = cfg.model.net.clone();
+    net.backbone.in_channels = cfg.data.input.channels();
+    net
 }
 
 /// Serialises seeding and initialisation: Burn's device RNG is one stream per process, so two
@@ -154,11 +112,13 @@ mod tests {
     fn every_tunable_key_reaches_the_network() {
         let cfg = TrainConfig::default()
             .overlay_toml(
-                "[model]\nbackbone = \"resnet18\"\nrpn_fg_iou_thresh = 0.6\nrpn_bg_iou_thresh = 0.2\n\
-                 rpn_nms_thresh = 0.65\nrpn_pre_nms_top_n_train = 123\nrpn_pre_nms_top_n_test = 77\n\
-                 rpn_positive_fraction = 0.4\nroi_fg_iou_thresh = 0.55\nroi_bg_iou_thresh = 0.45\n\
-                 score_thresh = 0.2\nnms_thresh = 0.4\ndetections_per_img = 9\n\
-                 lambda_rpn_reg = 2\nlambda_hbox = 0.5\nlambda_rbox = 3\n",
+                "[model]\nlambda_rpn_reg = 2\nlambda_hbox = 0.5\nlambda_rbox = 3\n\
+                 [model.backbone]\ndepth = \"resnet18\"\n\
+                 [model.rpn]\nfg_iou_thresh = 0.6\nbg_iou_thresh = 0.2\nnms_thresh = 0.65\n\
+                 pre_nms_top_n_train = 123\npre_nms_top_n_test = 77\npositive_fraction = 0.4\n\
+                 min_size = 2\n\
+                 [model.roi_heads]\nfg_iou_thresh = 0.55\nbg_iou_thresh = 0.45\nscore_thresh = 0.2\n\
+                 nms_thresh = 0.4\ndetections_per_img = 9\nsampling_ratio = 3\n",
                 "test.toml",
             )
             .unwrap();
@@ -174,6 +134,8 @@ mod tests {
             (123, 77)
         );
         assert_eq!(n.rpn.positive_fraction, 0.4);
+        // Keys the flat [model] of earlier versions did not have reach it too.
+        assert_eq!((n.rpn.min_size, n.roi_heads.sampling_ratio), (2.0, 3));
         assert_eq!(
             (n.roi_heads.fg_iou_thresh, n.roi_heads.bg_iou_thresh),
             (0.55, 0.45)
@@ -192,24 +154,27 @@ mod tests {
         );
         // Strict like every key: out of range or inverted thresholds are named.
         let e = cfg
-            .set("model.rpn_bg_iou_thresh=0.9")
+            .set("model.rpn.bg_iou_thresh=0.9")
             .unwrap()
             .validate()
             .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "config: model.rpn_bg_iou_thresh (0.9) must not exceed model.rpn_fg_iou_thresh (0.6)"
+            "config: model.rpn.bg_iou_thresh (0.9) must not exceed model.rpn.fg_iou_thresh (0.6)"
         );
         let e = cfg
-            .set("model.nms_thresh=1.5")
+            .set("model.roi_heads.nms_thresh=1.5")
             .unwrap()
             .validate()
             .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "config: model.nms_thresh must be in [0, 1], got 1.5"
+            "config: model.roi_heads.nms_thresh must be in [0, 1], got 1.5"
         );
-        let e = cfg.set("model.backbone=resnet51").unwrap_err().to_string();
+        let e = cfg
+            .set("model.backbone.depth=resnet51")
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains(
                 "unknown backbone `resnet51`: expected one of resnet18, resnet34, resnet50, resnet101"

@@ -1,7 +1,8 @@
 //! Checkpoints of every format this build reads, kept as fixtures so that a change that
 //! breaks reading them fails CI: `fixtures/format1.ckpt` (the layout before the header carried
 //! a format; its config predates `model.rpn_pre_nms_top_n_train`) and `fixtures/format2.ckpt`
-//! (today's). Both hold the CI smoke run's config (object-wise fold 2) and small stand-in
+//! (today's layout). Both hold the CI smoke run's config (object-wise fold 2), in the flat
+//! `[model]` keys of their day (so they pin the migration to the sections too), and small stand-in
 //! payloads in place of real weights (a real network's are 27 MB; the weights' own layout is
 //! pinned by the model's tests). `cargo test -p detector --test checkpoint_formats --
 //! --ignored` regenerates format2.ckpt with the current writer; format1.ckpt is written by
@@ -130,7 +131,7 @@ fn every_format_this_build_reads() {
         if format == 1 {
             // Written before rpn_pre_nms_top_n_train existed: it meant the post-NMS count.
             let mut want = smoke();
-            want.model.rpn_pre_nms_top_n_train = want.model.rpn_post_nms_top_n_train;
+            want.model.net.rpn.pre_nms_top_n_train = want.model.net.rpn.post_nms_top_n_train;
             assert_eq!(cfg, want);
         } else {
             assert_eq!(cfg, smoke(), "{name}");

@@ -555,7 +555,13 @@ fn export_command(args: ExportArgs) -> Result<()> {
             .source()
             .map(|p| p.display().to_string())
             .unwrap_or_default(),
-        detector.config().model.backbone.torchvision_name()
+        detector
+            .config()
+            .model
+            .net
+            .backbone
+            .depth
+            .torchvision_name()
     );
     Ok(())
 }

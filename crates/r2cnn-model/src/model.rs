@@ -18,7 +18,7 @@ use crate::roi_heads::{
 use crate::rpn::{RpnBatchTargets, RpnConfig, RpnHead, rpn_loss, rpn_targets, select_proposals};
 
 /// Everything that defines the network; defaults are the paper's.
-#[derive(Config, Debug)]
+#[derive(Config, Debug, PartialEq)]
 pub struct R2cnnConfig {
     /// Backbone (ResNet-50 C4, stem + layer1 frozen).
     #[config(default = "ResNetC4Config::new()")]

@@ -62,7 +62,7 @@ mod tests {
     fn command_line_order_defaults_file_dataset_flags_then_set() {
         // Nothing given: cpu-small (ResNet-18 at 320 px) on the embedded data.
         let none = ConfigArgs::default().resolve(|_| {}).unwrap();
-        assert_eq!(none.model.backbone, r2cnn_model::ResNetDepth::R18);
+        assert_eq!(none.model.net.backbone.depth, r2cnn_model::ResNetDepth::R18);
         assert_eq!((none.data.out_size, none.data.dataset.as_str()), (320, ""));
         // A dataset alone: the paper's defaults on it.
         let ds = ConfigArgs {

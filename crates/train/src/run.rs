@@ -384,7 +384,7 @@ impl<'a> Session<'a> {
                 data.train.len(),
                 cfg.data.copies,
                 data.test.len(),
-                cfg.model.backbone.torchvision_name()
+                cfg.model.net.backbone.depth.torchvision_name()
             );
         }
         let summary = RunSummary {

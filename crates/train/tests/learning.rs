@@ -60,8 +60,8 @@ fn config() -> TrainConfig {
         "data.rotate=false".into(),
         "data.test_pad=0".into(),
         // Anchors of 32-128 px for the embedded set's ~30 px grasps at 256 px (cpu-small's).
-        "model.anchor_scales=[2.0, 4.0, 8.0]".into(),
-        "model.trainable_layers=4".into(),
+        "model.anchors.scales=[2.0, 4.0, 8.0]".into(),
+        "model.backbone.trainable_layers=4".into(),
         format!("optim.epochs={EPOCHS}"),
         "optim.lr=0.01".into(),
         "run.validate_every=0".into(),

@@ -237,9 +237,9 @@ fn two_device_data_parallel_training() {
 #[test]
 fn group_norm_parameters_train_and_survive_a_reload() {
     let cfg = smoke()
-        .set("model.norm_groups=8")
+        .set("model.backbone.norm_groups=8")
         .unwrap()
-        .set("model.trainable_layers=4")
+        .set("model.backbone.trainable_layers=4")
         .unwrap()
         .set("run.validate_every=0")
         .unwrap()

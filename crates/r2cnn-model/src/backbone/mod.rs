@@ -15,8 +15,9 @@ use r2cnn_ops::Then;
 
 pub use norm::{Norm, NormKind};
 
-/// Which ResNet.
-#[derive(Config, Debug, Copy, PartialEq, Eq)]
+/// Which ResNet. In a config it is torchvision's name (`"resnet50"`, see
+/// [`ResNetDepth::torchvision_name`]).
+#[derive(Clone, Debug, Copy, PartialEq, Eq)]
 pub enum ResNetDepth {
     /// ResNet-18: basic blocks [2, 2, 2, 2]; C4 has 256 channels.
     R18,
@@ -73,8 +74,34 @@ impl ResNetDepth {
     }
 }
 
+impl std::fmt::Display for ResNetDepth {
+    /// torchvision's name, as configs spell it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.torchvision_name())
+    }
+}
+
+impl burn::serde::Serialize for ResNetDepth {
+    fn serialize<S: burn::serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.torchvision_name())
+    }
+}
+
+impl<'de> burn::serde::Deserialize<'de> for ResNetDepth {
+    fn deserialize<D: burn::serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = <String as burn::serde::Deserialize>::deserialize(d)?;
+        Self::from_torchvision_name(&name).ok_or_else(|| {
+            let names: Vec<&str> = Self::ALL.iter().map(|d| d.torchvision_name()).collect();
+            burn::serde::de::Error::custom(format!(
+                "unknown backbone `{name}`: expected one of {}",
+                names.join(", ")
+            ))
+        })
+    }
+}
+
 /// Backbone settings.
-#[derive(Config, Debug)]
+#[derive(Config, Debug, PartialEq)]
 pub struct ResNetC4Config {
     /// The ResNet variant.
     #[config(default = "ResNetDepth::R50")]
@@ -89,7 +116,8 @@ pub struct ResNetC4Config {
     #[config(default = 0)]
     pub norm_groups: usize,
     /// Channels of the input: 3 for colour (the paper's), 4 for RGB-D, 1 for depth alone.
-    /// ImageNet weights fit any of them ([`weights::load_torchvision`] adapts conv1).
+    /// ImageNet weights fit any of them ([`weights::load_torchvision`] adapts conv1). A run's
+    /// config derives it from `data.input`.
     #[config(default = 3)]
     pub in_channels: usize,
 }

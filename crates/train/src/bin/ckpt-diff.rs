@@ -10,7 +10,7 @@ use detector::network::checkpoint_weights;
 
 fn run(a: &Path, b: &Path) -> Result<()> {
     let ((wa, ca), (wb, cb)) = (checkpoint_weights(a)?, checkpoint_weights(b)?);
-    let (ba, bb) = (ca.model.backbone, cb.model.backbone);
+    let (ba, bb) = (ca.model.net.backbone.depth, cb.model.net.backbone.depth);
     if wa.len() != wb.len() || ba != bb {
         bail!(
             "{} ({ba}, {} values) and {} ({bb}, {} values) are different architectures",

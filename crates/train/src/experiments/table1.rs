@@ -95,7 +95,7 @@ impl Anchors {
         }
     }
 
-    /// The scales, as `model.anchor_scales` holds them.
+    /// The scales, as `model.net.anchors.scales` holds them.
     pub fn scales(self) -> &'static [f64] {
         match self {
             Anchors::A8 => &[8.0, 16.0, 32.0],
@@ -146,14 +146,16 @@ out_size = 256
 max_train_images = 2
 max_test_images = 2
 
-[model]
-backbone = "resnet18"
+[model.backbone]
+depth = "resnet18"
+[model.rpn]
+post_nms_top_n_train = 200
+pre_nms_top_n_train = 200
+post_nms_top_n_test = 50
+[model.roi_heads]
 reduce_channels = 16
 hidden = 32
-rpn_post_nms_top_n_train = 200
-rpn_pre_nms_top_n_train = 200
-rpn_post_nms_top_n_test = 50
-roi_batch_size_per_image = 64
+batch_size_per_image = 64
 
 [optim]
 epochs = 1
@@ -240,7 +242,7 @@ fn training_config(
     let mut shared: Option<TrainConfig> = None;
     for row in &rows {
         let mut c = load_config(opts, row.config, split)?;
-        c.model.inclined_nms = true;
+        c.model.net.inclined_nms = true;
         match &shared {
             None => shared = Some(c),
             Some(s) if *s != c => bail!(
@@ -252,11 +254,11 @@ fn training_config(
         }
     }
     let cfg = shared.expect("every anchor setting has two rows");
-    if cfg.model.anchor_scales != anchors.scales() {
+    if cfg.model.net.anchors.scales != anchors.scales() {
         bail!(
-            "{}: model.anchor_scales is {:?}, but the {} rows need {}",
+            "{}: model.net.anchors.scales is {:?}, but the {} rows need {}",
             opts.configs_dir.join(rows[0].config).display(),
-            cfg.model.anchor_scales,
+            cfg.model.net.anchors.scales,
             anchors.tag(),
             anchors.printed()
         );
@@ -306,10 +308,10 @@ pub fn table1_report(out: &Path) -> Result<Table1> {
             let base = setting_dir(out, row.anchors, split);
             let num_folds = folds::first_stored_config(&base)?.map_or(FOLDS, |c| c.data.num_folds);
             let merged = folds::merge(&base, num_folds, nms_suffix(Some(row.nms)), |c| {
-                if c.model.anchor_scales != row.anchors.scales() {
+                if c.model.net.anchors.scales != row.anchors.scales() {
                     Err(format!(
-                        "model.anchor_scales {:?} in the folder of anchors {}",
-                        c.model.anchor_scales,
+                        "model.anchors.scales {:?} in the folder of anchors {}",
+                        c.model.net.anchors.scales,
                         row.anchors.printed()
                     ))
                 } else if c.data.split != split {
@@ -442,8 +444,8 @@ mod tests {
         };
         for row in &TABLE1 {
             let c = load_config(&opts, row.config, SplitKind::Object).unwrap();
-            assert_eq!(c.model.inclined_nms, row.nms);
-            assert_eq!(c.model.anchor_scales, row.anchors.scales());
+            assert_eq!(c.model.net.inclined_nms, row.nms);
+            assert_eq!(c.model.net.anchors.scales, row.anchors.scales());
             assert_eq!(c.run.max_steps, 1);
             assert_eq!(c.data.split, SplitKind::Object);
         }
