@@ -155,9 +155,9 @@ fn checkpoint_from_a_different_architecture() {
     // The weights of the ci-smoke network into a ResNet-34 with other head widths.
     let other = cfg
         .clone()
-        .set("model.backbone=resnet34")
+        .set("model.backbone.depth=resnet34")
         .unwrap()
-        .set("model.hidden=64")
+        .set("model.roi_heads.hidden=64")
         .unwrap();
     let device = burn::prelude::Device::flex();
     let fresh = detector::network::init_model(&other, &device, None);
