@@ -339,7 +339,11 @@ fn key_message(e: &toml::de::Error, prefix: &str) -> String {
     let text = text.trim_end();
     match text.rsplit_once("\nin `") {
         Some((message, key)) => {
-            format!("`{prefix}{}`: {}", key.trim_end_matches('`'), message.trim())
+            format!(
+                "`{prefix}{}`: {}",
+                key.trim_end_matches('`'),
+                message.trim()
+            )
         }
         None => text.replace('\n', " "),
     }
@@ -424,11 +428,9 @@ impl TrainConfig {
                 .err()
                 .map(|e| key_message(&e, "model."))
         };
-        tree.clone()
-            .try_into()
-            .map_err(|e: toml::de::Error| {
-                ConfigError::Invalid(network_error().unwrap_or_else(|| key_message(&e, "")))
-            })
+        tree.clone().try_into().map_err(|e: toml::de::Error| {
+            ConfigError::Invalid(network_error().unwrap_or_else(|| key_message(&e, "")))
+        })
     }
 
     /// Applies a TOML document as an overlay; `source` names it in errors. Keys of the
