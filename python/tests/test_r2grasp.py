@@ -107,8 +107,8 @@ def test_properties(det, run_dir):
     assert Path(det.source) == run_dir / "last.ckpt"
     assert det.global_step == 1
     cfg = det.config
-    assert cfg["model"]["backbone"] == "resnet18"
-    assert cfg["model"]["hidden"] == 32  # configs/ci-smoke.toml
+    assert cfg["model"]["backbone"]["depth"] == "resnet18"
+    assert cfg["model"]["roi_heads"]["hidden"] == 32  # configs/ci-smoke.toml
     assert cfg["run"]["max_steps"] == 1
     assert "Detector(" in repr(det) and "resnet18" in repr(det)
     assert det.inclined_nms is True

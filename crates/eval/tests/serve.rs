@@ -125,7 +125,7 @@ fn detect_health_and_bad_input_over_loopback() {
     assert_eq!(health["backend"], "flex");
     assert_eq!(health["device"], "flex");
     assert_eq!(health["input"], "rgb");
-    assert_eq!(health["config"]["model"]["backbone"], "resnet18");
+    assert_eq!(health["config"]["model"]["backbone"]["depth"], "resnet18");
     assert_eq!(health["limits"]["max_body_bytes"], 2_000_000);
     assert_eq!(
         Path::new(health["checkpoint"].as_str().unwrap()),
