@@ -132,7 +132,7 @@ pub enum DataError {
         /// The crop size it must hold.
         min: u32,
     },
-    /// The dataset directory does not look like a Cornell or Jacquard dataset.
+    /// The dataset directory does not look like a dataset of the format asked for (or of any).
     #[error("{}: {message}", dir.display())]
     Layout {
         /// The directory given.
@@ -146,6 +146,17 @@ pub enum DataError {
         /// The z.txt file.
         path: PathBuf,
         /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A malformed line (or element) of a label file, for formats without a variant of
+    /// their own.
+    #[error("{}:{line}: {message}", path.display())]
+    LabelLine {
+        /// The label file.
+        path: PathBuf,
+        /// 1-based line number (or element number).
         line: usize,
         /// What is wrong.
         message: String,

@@ -1,9 +1,12 @@
-//! The grasp datasets for r2grasp: Cornell's and Jacquard's.
+//! The grasp datasets for r2grasp: Cornell's, Jacquard's, and any format behind [`format::Format`].
 //!
-//! - [`GraspDataset::open`] reads a Cornell dataset (the release layout or a flat folder: the
-//!   `cpos`/`cneg` rectangle files, dropping and counting NaN rectangles, and `z.txt`) or a
-//!   Jacquard one ([`jacquard`]: object folders of `N_ID_grasps.txt` lines), detecting which,
-//!   and rejects malformed input with errors that name the file and line ([`DataError`]).
+//! - [`GraspDataset::open`] reads a dataset in any registered [`format`], detecting which:
+//!   Cornell ([`format::cornell`]: the release layout or a flat folder, the `cpos`/`cneg`
+//!   rectangle files, dropping and counting NaN rectangles, and `z.txt`) or Jacquard
+//!   ([`jacquard`]: object folders of `N_ID_grasps.txt` lines), and rejects malformed input
+//!   with errors that name the file and line ([`DataError`]).
+//! - [`format`]: the seam a dataset format implements ([`format::Format`]) and the list of
+//!   registered ones ([`format::FORMATS`]).
 //! - [`split`] builds the seeded five-fold image-wise and object-wise cross validation.
 //! - [`augment`] is the paper's augmentation (centre crop 320, pad 50, shift ±50, rotate,
 //!   resize 512) and the test-time centre crop.
@@ -20,19 +23,18 @@ mod dataset;
 pub mod depth;
 pub mod draw;
 mod error;
+pub mod format;
 mod id;
-pub mod jacquard;
-pub mod rect_file;
 pub mod split;
 pub mod synth;
-pub mod z_file;
 
 pub use dataset::{
-    DEFAULT_MIN_IMAGE_SIZE, DatasetFormat, DatasetStats, DepthImage, GraspDataset, GraspSample,
-    Layout, OpenOptions, SampleFiles, depth_from_tiff_bytes, depth_path_beside, image_dimensions,
-    load_depth, load_rgb,
+    DEFAULT_MIN_IMAGE_SIZE, DatasetStats, DepthImage, GraspDataset, GraspSample, Layout,
+    OpenOptions, SampleFiles, depth_from_tiff_bytes, image_dimensions, load_depth, load_rgb,
 };
 pub use error::{DataError, RectLineProblem, Result};
+pub use format::cornell::{rect_file, z_file};
+pub use format::{DatasetFormat, Format, depth_path_beside, jacquard};
 pub use grasp_geom::rng;
 pub use id::ImageId;
 

@@ -9,9 +9,9 @@ use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
 use cornell_data::depth::{InputKind, prepare_depth};
 use cornell_data::draw::{NEGATIVE, POSITIVE, depth_picture, draw_grasp, grid};
 use cornell_data::split::{Folds, SplitConfig, SplitKind};
-use cornell_data::synth::{SynthConfig, write_dataset, write_jacquard_dataset};
+use cornell_data::synth::SynthConfig;
 use cornell_data::z_file::read_z_file;
-use cornell_data::{DatasetFormat, GraspDataset, Layout, OpenOptions, embedded_dataset_dir};
+use cornell_data::{DatasetFormat, GraspDataset, OpenOptions, embedded_dataset_dir};
 
 #[derive(Parser)]
 #[command(
@@ -142,18 +142,8 @@ fn inspect(
 ) -> Result<()> {
     let s = ds.stats();
     println!("dataset: {}", ds.root().display());
-    println!("format: {}", ds.format());
-    match ds.layout() {
-        Layout::Release { folders } => println!("layout: release folders {}", folders.join(" ")),
-        Layout::Flat => println!("layout: flat"),
-        Layout::Jacquard { parts, objects } if parts.is_empty() => {
-            println!("layout: {objects} object folders");
-        }
-        Layout::Jacquard { parts, objects } => println!(
-            "layout: {objects} object folders in parts {}",
-            parts.join(" ")
-        ),
-    }
+    println!("format: {}", ds.format().name());
+    println!("layout: {}", ds.layout());
     println!("images: {}", s.images);
     println!("positive rectangles: {}", s.positives);
     println!("negative rectangles: {}", s.negatives);
@@ -336,11 +326,17 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 poses_per_object,
             };
-            let s = match format {
-                DatasetFormat::Jacquard => write_jacquard_dataset(&config, size, &out)?,
-                DatasetFormat::Cornell => write_dataset(&config, &out)?,
-                DatasetFormat::Auto => bail!("--format is cornell or jacquard, not auto"),
+            let Some(writer) = format.format() else {
+                bail!(
+                    "--format is one of {}, not auto",
+                    cornell_data::format::FORMATS
+                        .iter()
+                        .map(|f| f.name())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
             };
+            let s = writer.synthesize(&config, size, &out)?;
             println!(
                 "wrote {} images of {} objects ({} positive, {} negative rectangles) to {} ({format} format)",
                 s.images,

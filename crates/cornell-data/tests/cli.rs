@@ -231,7 +231,10 @@ fn jacquard_synth_inspect_and_show() {
         "--out",
         t.path().join("x").to_str().unwrap(),
     ]);
-    assert!(!ok && err.contains("cornell or jacquard"), "{err}");
+    assert!(
+        !ok && err.contains("--format is one of cornell, jacquard, not auto"),
+        "{err}"
+    );
     let (ok, _, err) = run(&["inspect", "--dataset", d, "--format", "jpeg"]);
     assert!(
         !ok && err.contains("unknown dataset format `jpeg`"),

@@ -35,10 +35,10 @@ fn synthetic_jacquard_reads_back_through_layout_detection() {
         (6, 2, 0)
     );
     let ds = open(t.path()).unwrap();
-    assert_eq!(ds.format(), DatasetFormat::Jacquard);
+    assert_eq!(ds.format().name(), "jacquard");
     assert_eq!(
         ds.layout(),
-        &Layout::Jacquard {
+        &Layout::ObjectFolders {
             parts: vec![],
             objects: 2
         }
@@ -143,7 +143,7 @@ fn the_release_parts_open_and_an_explicit_format_is_obeyed() {
     let ds = open(&release).unwrap();
     assert_eq!(
         ds.layout(),
-        &Layout::Jacquard {
+        &Layout::ObjectFolders {
             parts: vec!["Jacquard_Dataset_0".into(), "Jacquard_Dataset_1".into()],
             objects: 2
         }
@@ -165,7 +165,7 @@ fn the_release_parts_open_and_an_explicit_format_is_obeyed() {
     let e = GraspDataset::open(
         &release,
         &OpenOptions {
-            format: DatasetFormat::Cornell,
+            format: DatasetFormat::of(&cornell_data::format::cornell::Cornell),
             ..Default::default()
         },
     )
@@ -179,7 +179,7 @@ fn the_release_parts_open_and_an_explicit_format_is_obeyed() {
     let e = GraspDataset::open(
         t.path(),
         &OpenOptions {
-            format: DatasetFormat::Jacquard,
+            format: DatasetFormat::of(&cornell_data::format::jacquard::Jacquard),
             ..Default::default()
         },
     )
@@ -192,7 +192,7 @@ fn the_release_parts_open_and_an_explicit_format_is_obeyed() {
     let e = GraspDataset::open(
         &release,
         &OpenOptions {
-            format: DatasetFormat::Jacquard,
+            format: DatasetFormat::of(&cornell_data::format::jacquard::Jacquard),
             min_image_size: 500,
             ..Default::default()
         },

@@ -203,7 +203,7 @@ impl Default for TrainConfig {
         TrainConfig {
             data: DataConfig {
                 dataset: String::new(),
-                format: DatasetFormat::Auto,
+                format: DatasetFormat::AUTO,
                 input: InputKind::Rgb,
                 split: SplitKind::Image,
                 fold: 1,

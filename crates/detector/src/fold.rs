@@ -75,24 +75,15 @@ impl Fold {
     }
 }
 
-/// A warning when `data.crop` keeps less than half of a Jacquard image's side: the paper's
-/// 320 px crop suits Cornell's 640x480 frames, not Jacquard's 1024x1024 renders, where it cuts
-/// most grasps off (configs/jacquard.toml crops the whole image).
+/// The format's warning when `data.crop` suits its images badly ([`cornell_data::Format::crop_warning`]:
+/// Jacquard's, for a crop of less than half its side), given the smallest image side.
 fn crop_warning(dataset: &GraspDataset, crop: u32) -> Option<String> {
-    if dataset.format() != cornell_data::DatasetFormat::Jacquard {
-        return None;
-    }
     let side = dataset
         .samples()
         .iter()
         .map(|s| s.width.min(s.height))
         .min()?;
-    (crop * 2 < side).then(|| {
-        format!(
-            "data.crop = {crop} keeps the centre {crop} px of {side} px Jacquard images, where \
-             most grasps lie outside it; configs/jacquard.toml crops the whole image (data.crop = 1024)"
-        )
-    })
+    dataset.format().crop_warning(crop, side)
 }
 
 #[cfg(test)]

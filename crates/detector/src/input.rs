@@ -87,10 +87,10 @@ pub fn depth_beside(image: &std::path::Path) -> anyhow::Result<std::path::PathBu
     match cornell_data::depth_path_beside(image) {
         Some(depth) => Ok(depth),
         None => anyhow::bail!(
-            "{}: this network reads depth, found beside a Cornell image pcdNNNNr.png as pcdNNNNd.tiff \
-             or a Jacquard image N_ID_RGB.png as N_ID_perfect_depth.tiff; give the depth with --depth \
-             (one image)",
-            image.display()
+            "{}: this network reads depth, found beside a dataset's colour image as {}; give the \
+             depth with --depth (one image)",
+            image.display(),
+            cornell_data::format::depth_namings()
         ),
     }
 }

@@ -118,6 +118,11 @@ fn every_config_file_loads_and_is_listed() {
             jacquard.data.pad,
             jacquard.data.max_shift
         ),
-        (cornell_data::DatasetFormat::Jacquard, 1024, 160, 160)
+        (
+            "jacquard".parse::<cornell_data::DatasetFormat>().unwrap(),
+            1024,
+            160,
+            160
+        )
     );
 }

@@ -6,7 +6,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use cornell_data::jacquard::{self, JacquardFile};
 use detector::Detector;
 use detector::input::depth_beside;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -19,8 +18,9 @@ use crate::render::overlay;
 pub const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
 
 /// The image files `args` name: each file as given, each folder searched recursively for
-/// [`IMAGE_EXTENSIONS`] (sorted by path). Depth images (`.tiff`), label files and Jacquard's
-/// object masks (`N_ID_mask.png`) are not images here. A missing path is an error naming it.
+/// [`IMAGE_EXTENSIONS`] (sorted by path). Depth images (`.tiff`), label files and the files a
+/// dataset format calls auxiliary (Jacquard's object masks `N_ID_mask.png`) are not images
+/// here. A missing path is an error naming it.
 pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
         let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -29,16 +29,15 @@ pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
             .collect::<std::io::Result<_>>()
             .with_context(|| format!("reading the folder {}", dir.display()))?;
         entries.sort();
-        let jacquard_mask = |p: &Path| {
+        let auxiliary = |p: &Path| {
             p.file_name()
                 .and_then(|n| n.to_str())
-                .and_then(jacquard::classify_name)
-                .is_some_and(|(_, kind)| kind == JacquardFile::Mask)
+                .is_some_and(cornell_data::format::is_auxiliary_image)
         };
         for p in entries {
             if p.is_dir() {
                 walk(&p, out)?;
-            } else if !jacquard_mask(&p)
+            } else if !auxiliary(&p)
                 && p.extension()
                     .and_then(|e| e.to_str())
                     .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
@@ -71,29 +70,12 @@ pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// The predictions id of an image file: Cornell's `pcdNNNNr.png` is `pcdNNNN` and Jacquard's
-/// `N_ID_RGB.png` is `N_ID` (the names `eval score` matches against a dataset), any other
-/// name its file stem.
+/// The predictions id of an image file: the image's name in its dataset format
+/// (Cornell's `pcdNNNNr.png` is `pcdNNNN`, Jacquard's `N_ID_RGB.png` is `N_ID`: the names
+/// `eval score` matches against a dataset), any other name its file stem
+/// ([`cornell_data::format::image_name_of`]).
 pub fn image_id(path: &Path) -> String {
-    let name = path
-        .file_name()
-        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-    if let Some((scene, JacquardFile::Rgb)) = jacquard::classify_name(&name) {
-        return scene.to_string();
-    }
-    let stem = path
-        .file_stem()
-        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-    match stem.strip_suffix('r') {
-        Some(id)
-            if id.len() == 7
-                && id.starts_with("pcd")
-                && id[3..].bytes().all(|b| b.is_ascii_digit()) =>
-        {
-            id.to_string()
-        }
-        _ => stem,
-    }
+    cornell_data::format::image_name_of(path)
 }
 
 /// What [`detect_images`] keeps and draws.

@@ -15,7 +15,7 @@
 //! ```
 //!
 //! A dataset folder is a part (object folders directly below it) or the release (parts
-//! below it); [`crate::GraspDataset::open`] accepts both. An image's name is `N_ID`, the
+//! below it); [`Jacquard`] reads both. An image's name is `N_ID`, the
 //! prefix its five files share; its object is its folder.
 //!
 //! # Grasp lines
@@ -37,11 +37,16 @@
 //! where its angle is counter-clockwise on screen and `length` is the opening), followed by
 //! GR-ConvNet; the sources are in `docs/depth-sources.md`.
 
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use grasp_geom::GraspRect;
 
+use super::{Format, Labels, ListedSample, Listing, nothing_found, read_dir_sorted};
 use crate::error::{DataError, Result};
+use crate::synth::{SynthConfig, SynthSummary};
+use crate::z_file::{ObjectInfo, ObjectMap};
+use crate::{ImageId, Layout, OpenOptions, SampleFiles};
 
 /// The file name endings of one Jacquard scene, after its `N_ID_` prefix.
 pub const RGB_SUFFIX: &str = "_RGB.png";
@@ -246,6 +251,228 @@ pub fn format_grasps_file(rects: &[GraspRect]) -> String {
         ));
     }
     s
+}
+
+/// The Jacquard format (`jacquard`).
+pub struct Jacquard;
+
+/// The Jacquard folders found below a dataset folder.
+struct JacquardFolders {
+    /// Each object folder as (its path relative to the dataset folder, its path), sorted.
+    objects: Vec<(String, PathBuf)>,
+    /// The part folders holding object folders, sorted.
+    parts: Vec<String>,
+}
+
+/// The Jacquard object folders at or below `dir` (itself, its subfolders, their subfolders).
+fn jacquard_folders(dir: &Path) -> Result<JacquardFolders> {
+    let has_grasps = |entries: &[(String, PathBuf, bool)]| {
+        entries.iter().any(|(n, _, d)| {
+            !d && matches!(
+                classify_name(n),
+                Some((_, JacquardFile::Grasps | JacquardFile::Rgb))
+            )
+        })
+    };
+    let mut objects = Vec::new();
+    let mut parts = Vec::new();
+    let top = read_dir_sorted(dir)?;
+    if has_grasps(&top) {
+        let name = dir
+            .file_name()
+            .map_or_else(|| ".".into(), |n| n.to_string_lossy().into_owned());
+        objects.push((name, dir.to_path_buf()));
+    }
+    for (name, path, is_dir) in &top {
+        if !*is_dir {
+            continue;
+        }
+        let entries = read_dir_sorted(path)?;
+        if has_grasps(&entries) {
+            objects.push((name.clone(), path.clone()));
+            continue;
+        }
+        let mut in_part = false;
+        for (sub, sub_path, sub_dir) in &entries {
+            if *sub_dir && has_grasps(&read_dir_sorted(sub_path)?) {
+                objects.push((format!("{name}/{sub}"), sub_path.clone()));
+                in_part = true;
+            }
+        }
+        if in_part {
+            parts.push(name.clone());
+        }
+    }
+    Ok(JacquardFolders { objects, parts })
+}
+
+/// The files of one scene, as found.
+#[derive(Default)]
+struct SceneFiles {
+    image: Option<PathBuf>,
+    grasps: Option<PathBuf>,
+    depth: Option<PathBuf>,
+}
+
+impl Format for Jacquard {
+    fn name(&self) -> &'static str {
+        "jacquard"
+    }
+
+    fn title(&self) -> &'static str {
+        "Jacquard"
+    }
+
+    fn expected(&self) -> &'static str {
+        "Jacquard's object folders of N_ID_RGB.png with N_ID_grasps.txt (this folder, its \
+         subfolders, or the folders of its part folders)"
+    }
+
+    fn detect(&self, dir: &Path) -> Result<bool> {
+        Ok(!jacquard_folders(dir)?.objects.is_empty())
+    }
+
+    /// Images are numbered in folder order, then by scene number; the object of an image is
+    /// its folder.
+    fn list(&self, dir: &Path, _options: &OpenOptions) -> Result<Listing> {
+        let JacquardFolders {
+            objects: folders,
+            parts,
+        } = jacquard_folders(dir)?;
+        if folders.is_empty() {
+            return Err(nothing_found(dir, Some(self)));
+        }
+        let mut samples = Vec::new();
+        let mut objects = ObjectMap::default();
+        let mut seen: BTreeMap<String, PathBuf> = BTreeMap::new();
+        for (object, (rel, folder)) in folders.iter().enumerate() {
+            // scene name → (number, files)
+            let mut scenes: BTreeMap<String, (u64, SceneFiles)> = BTreeMap::new();
+            for (name, path, is_dir) in read_dir_sorted(folder)? {
+                if is_dir {
+                    continue;
+                }
+                let Some((scene, kind)) = classify_name(&name) else {
+                    continue;
+                };
+                let slot = &mut scenes
+                    .entry(scene.to_string())
+                    .or_insert_with(|| {
+                        let n = scene
+                            .split_once('_')
+                            .and_then(|(n, _)| n.parse().ok())
+                            .unwrap_or(u64::MAX);
+                        (n, SceneFiles::default())
+                    })
+                    .1;
+                match kind {
+                    JacquardFile::Rgb => slot.image = Some(path),
+                    JacquardFile::Grasps => slot.grasps = Some(path),
+                    JacquardFile::PerfectDepth => slot.depth = Some(path),
+                    JacquardFile::StereoDepth | JacquardFile::Mask => {}
+                }
+            }
+            let mut scenes: Vec<(String, (u64, SceneFiles))> = scenes
+                .into_iter()
+                .filter(|(_, (_, f))| f.image.is_some() || f.grasps.is_some() || f.depth.is_some())
+                .collect();
+            scenes.sort_by(|a, b| (a.1.0, &a.0).cmp(&(b.1.0, &b.0)));
+            for (scene, (_, f)) in scenes {
+                let here = folder.join(format!("{scene}{RGB_SUFFIX}"));
+                if let Some(previous) = seen.insert(scene.clone(), here.clone()) {
+                    return Err(DataError::Layout {
+                        dir: dir.to_path_buf(),
+                        message: format!(
+                            "image {scene} appears twice: {} and {}",
+                            previous.display(),
+                            here.display()
+                        ),
+                    });
+                }
+                let id = ImageId(samples.len() as u32);
+                let image = f.image.ok_or_else(|| DataError::MissingImage {
+                    labels: f.grasps.clone().or(f.depth.clone()).expect("one file"),
+                    expected: here.clone(),
+                })?;
+                let labels = f.grasps.ok_or_else(|| DataError::MissingLabels {
+                    image: image.clone(),
+                    expected: folder.join(format!("{scene}{GRASPS_SUFFIX}")),
+                })?;
+                samples.push(ListedSample {
+                    id,
+                    name: scene,
+                    files: SampleFiles {
+                        image,
+                        labels,
+                        negative_labels: None,
+                        depth: f.depth,
+                    },
+                });
+                objects.by_image.insert(
+                    id,
+                    ObjectInfo {
+                        object: object as u32,
+                        description: rel.clone(),
+                        background: 0,
+                    },
+                );
+            }
+        }
+        Ok(Listing {
+            layout: Layout::ObjectFolders {
+                parts,
+                objects: folders.len(),
+            },
+            samples,
+            objects: Some(objects),
+            objects_file: None,
+        })
+    }
+
+    fn read_labels(&self, files: &SampleFiles) -> Result<Labels> {
+        Ok(Labels {
+            positives: read_grasps_file(&files.labels)?,
+            ..Labels::default()
+        })
+    }
+
+    fn image_name(&self, file_name: &str) -> Option<String> {
+        match classify_name(file_name)? {
+            (scene, JacquardFile::Rgb) => Some(scene.to_string()),
+            _ => None,
+        }
+    }
+
+    /// The object masks `N_ID_mask.png`.
+    fn is_auxiliary_image(&self, file_name: &str) -> bool {
+        matches!(classify_name(file_name), Some((_, JacquardFile::Mask)))
+    }
+
+    fn depth_file(&self, image_file_name: &str) -> Option<String> {
+        match classify_name(image_file_name)? {
+            (scene, JacquardFile::Rgb) => Some(format!("{scene}{PERFECT_DEPTH_SUFFIX}")),
+            _ => None,
+        }
+    }
+
+    fn depth_naming(&self) -> &'static str {
+        "N_ID_perfect_depth.tiff beside N_ID_RGB.png"
+    }
+
+    /// The paper's 320 px crop suits Cornell's 640x480 frames, not Jacquard's 1024x1024
+    /// renders, where it cuts most grasps off.
+    fn crop_warning(&self, crop: u32, side: u32) -> Option<String> {
+        (crop * 2 < side).then(|| {
+            format!(
+                "data.crop = {crop} keeps the centre {crop} px of {side} px Jacquard images, where \
+                 most grasps lie outside it; configs/jacquard.toml crops the whole image (data.crop = 1024)"
+            )
+        })
+    }
+
+    fn synthesize(&self, config: &SynthConfig, side: u32, out: &Path) -> Result<SynthSummary> {
+        crate::synth::write_jacquard_dataset(config, side, out)
+    }
 }
 
 #[cfg(test)]
