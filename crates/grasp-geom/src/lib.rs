@@ -1,7 +1,9 @@
 //! Grasp rectangle geometry for r2grasp: the one home of rotated-rectangle math.
 //!
 //! No tensors here, only `f64` geometry that the data pipeline, the model's target and
-//! decode code and the evaluator all share.
+//! decode code and the evaluator all share; and the step from pixels to metres: a calibrated
+//! [`Camera`] ([`camera`]) and the gripper pose of a grasp rectangle on a depth image
+//! ([`pose`], [`grasp_pose`]).
 //!
 //! # The angle convention (the only one in the project)
 //!
@@ -38,10 +40,12 @@
 
 mod angle;
 mod axis_box;
+pub mod camera;
 mod iou;
 mod metric;
 mod nms;
 mod polygon;
+pub mod pose;
 mod raster;
 mod rect;
 pub mod rng;
@@ -49,10 +53,12 @@ mod transform;
 
 pub use angle::GraspAngle;
 pub use axis_box::AxisBox;
+pub use camera::{Camera, CameraError, Distortion, Intrinsics};
 pub use iou::{intersection_area, rotated_iou};
 pub use metric::{GtMatch, RectangleMetric, ThresholdMode};
 pub use nms::{ScoredGrasp, rotated_nms};
 pub use polygon::ConvexPolygon;
+pub use pose::{Approach, DepthMap, GraspPose, Gripper, MetricGrasp, PoseError, grasp_pose};
 pub use raster::{raster_area, raster_iou};
 pub use rect::{GeomError, GraspRect, Point};
 pub use transform::Similarity;
