@@ -164,6 +164,39 @@ impl Folds {
         })
     }
 
+    /// Folds given image by image (a split file, [`crate::split_file`]): `fold_of` maps each
+    /// image to its 0-based fold, below `config.num_folds`; every fold must hold an image.
+    pub fn from_assignment(
+        config: SplitConfig,
+        fold_of: BTreeMap<ImageId, usize>,
+    ) -> Result<Folds> {
+        let k = config.num_folds;
+        if k < 2 {
+            return Err(DataError::Split(format!("need at least 2 folds, got {k}")));
+        }
+        let mut sizes = vec![0usize; k];
+        for (id, &f) in &fold_of {
+            if f >= k {
+                return Err(DataError::Split(format!(
+                    "image {id} is in fold {}; folds are 1 to {k}",
+                    f + 1
+                )));
+            }
+            sizes[f] += 1;
+        }
+        if let Some(empty) = sizes.iter().position(|&n| n == 0) {
+            return Err(DataError::Split(format!(
+                "fold {} holds no image",
+                empty + 1
+            )));
+        }
+        Ok(Folds {
+            config,
+            fold_of,
+            warnings: Vec::new(),
+        })
+    }
+
     /// The settings this split was made with.
     pub fn config(&self) -> SplitConfig {
         self.config

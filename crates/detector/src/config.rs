@@ -34,6 +34,10 @@ pub struct DataConfig {
     pub fold: usize,
     /// Number of folds.
     pub num_folds: usize,
+    /// A split file (`cornell-data split --write FILE`) naming every image's fold: used instead
+    /// of folds computed from `data.split`, `data.num_folds` and `run.seed`; empty = computed.
+    #[serde(default)]
+    pub splits: String,
     /// Augmented copies per training image (paper: 25).
     pub copies: usize,
     /// Draw new augmentation parameters every epoch instead of fixed copies.
@@ -208,6 +212,7 @@ impl Default for TrainConfig {
                 split: SplitKind::Image,
                 fold: 1,
                 num_folds: 5,
+                splits: String::new(),
                 copies: 25,
                 resample_each_epoch: false,
                 crop: 320,

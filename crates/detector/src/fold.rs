@@ -3,10 +3,11 @@
 //!
 //! [`train::data`]: ../../train/data/index.html
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use cornell_data::split::{Folds, SplitConfig};
+use cornell_data::split_file::SplitFile;
 use cornell_data::{GraspDataset, ImageId, OpenOptions, embedded_dataset_dir};
 
 use crate::config::TrainConfig;
@@ -46,16 +47,32 @@ pub struct Fold {
 }
 
 impl Fold {
-    /// Opens the dataset ([`open_dataset`]) and builds the configured split (`data.split`,
-    /// `data.num_folds`, `run.seed`) and fold (`data.fold`).
+    /// Opens the dataset ([`open_dataset`]) and builds the configured split — the split file
+    /// `data.splits`, or else the folds of `data.split`, `data.num_folds` and `run.seed` — and
+    /// fold (`data.fold`).
     pub fn open(cfg: &TrainConfig) -> Result<Self> {
         let dataset = open_dataset(cfg)?;
-        let split = SplitConfig {
-            kind: cfg.data.split,
-            num_folds: cfg.data.num_folds,
-            seed: cfg.run.seed,
+        let mut warnings = Vec::new();
+        let folds = if cfg.data.splits.is_empty() {
+            let split = SplitConfig {
+                kind: cfg.data.split,
+                num_folds: cfg.data.num_folds,
+                seed: cfg.run.seed,
+            };
+            Folds::new(&dataset.ids(), dataset.objects(), split)?
+        } else {
+            let path = Path::new(&cfg.data.splits);
+            let file = SplitFile::read(path)?;
+            if file.method != cfg.data.split.to_string() {
+                warnings.push(format!(
+                    "data.split = \"{}\", but the split file {} was made {}-wise: its folds are used",
+                    cfg.data.split,
+                    path.display(),
+                    file.method
+                ));
+            }
+            file.folds(&dataset, path)?
         };
-        let folds = Folds::new(&dataset.ids(), dataset.objects(), split)?;
         let mut train = folds.train_ids(cfg.data.fold)?;
         let mut test = folds.test_ids(cfg.data.fold)?;
         if cfg.data.max_train_images > 0 {
@@ -64,7 +81,7 @@ impl Fold {
         if cfg.data.max_test_images > 0 {
             test.truncate(cfg.data.max_test_images);
         }
-        let mut warnings = folds.warnings().to_vec();
+        warnings.extend(folds.warnings().iter().cloned());
         warnings.extend(crop_warning(&dataset, cfg.data.crop));
         Ok(Fold {
             dataset,
@@ -128,5 +145,46 @@ mod tests {
         assert!(Fold::open(&open(700)).unwrap().warnings.is_empty());
         let cornell = TrainConfig::default().set("data.crop=100").unwrap();
         assert!(Fold::open(&cornell).unwrap().warnings.is_empty());
+    }
+
+    /// `data.splits` gives exactly the split file's folds (here an object-wise file under an
+    /// image-wise config: the file wins, with a warning), and a file of another dataset is
+    /// refused naming an image.
+    #[test]
+    fn a_split_file_gives_the_folds() {
+        let t = tempfile::tempdir().unwrap();
+        let file = t.path().join("splits.json");
+        let ds = open_dataset(&TrainConfig::default()).unwrap();
+        let made = Folds::new(
+            &ds.ids(),
+            ds.objects(),
+            SplitConfig {
+                kind: cornell_data::split::SplitKind::Object,
+                num_folds: 4,
+                seed: 9,
+            },
+        )
+        .unwrap();
+        SplitFile::of(&ds, &made).write(&file).unwrap();
+        let cfg = TrainConfig::default()
+            .set(&format!("data.splits={:?}", file.display().to_string()))
+            .unwrap()
+            .set("data.fold=4")
+            .unwrap();
+        let fold = Fold::open(&cfg).unwrap();
+        assert_eq!(fold.test, made.test_ids(4).unwrap());
+        assert_eq!(fold.train, made.train_ids(4).unwrap());
+        assert!(
+            fold.warnings
+                .iter()
+                .any(|w| w.contains("was made object-wise: its folds are used")),
+            "{:?}",
+            fold.warnings
+        );
+        let mut other = SplitFile::of(&ds, &made);
+        other.folds.insert("pcd0990".into(), 1);
+        other.write(&file).unwrap();
+        let e = format!("{:#}", Fold::open(&cfg).err().unwrap());
+        assert!(e.contains("image pcd0990 is not in the dataset"), "{e}");
     }
 }

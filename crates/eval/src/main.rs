@@ -85,6 +85,10 @@ struct ScoreArgs {
     /// Split seed (with --fold).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// A split file (`cornell-data split --write FILE`): --fold's test images are its images
+    /// of that fold (instead of --split and --seed).
+    #[arg(long, requires = "fold")]
+    splits: Option<PathBuf>,
     /// `protocols`: also score under the variants found in public code, side by side.
     #[arg(long)]
     report: Option<String>,
@@ -108,6 +112,9 @@ struct RunArgs {
     /// Another split than the run's (`image` or `object`).
     #[arg(long)]
     split: Option<SplitKind>,
+    /// Another split file than the run's (`cornell-data split --write FILE`; sets data.splits).
+    #[arg(long, conflicts_with = "all")]
+    splits: Option<PathBuf>,
     /// Another dataset than the run's (a Cornell or Jacquard folder): its fold's test images, or
     /// every image with --all.
     #[arg(long)]
@@ -330,15 +337,17 @@ fn score_command(args: ScoreArgs) -> Result<()> {
         fold,
         split,
         seed,
+        splits,
         report,
         out,
         gallery: gallery_png,
     } = args;
     let ds = open_dataset(dataset.as_deref(), 1)?;
     let preds = Predictions::read(&predictions)?;
-    let scope = match fold {
-        None => Scope::All,
-        Some(f) => Scope::fold(&ds, split.parse()?, f, seed)?,
+    let scope = match (fold, splits) {
+        (None, _) => Scope::All,
+        (Some(f), None) => Scope::fold(&ds, split.parse()?, f, seed)?,
+        (Some(f), Some(file)) => Scope::fold_of_file(&ds, &file, f)?,
     };
     let name = predictions.display().to_string();
     let main = score(&ds, &scope, &preds, &name, &protocol.protocol())?;
@@ -372,6 +381,7 @@ fn run_command(args: RunArgs) -> Result<()> {
         checkpoint,
         fold,
         split,
+        splits,
         dataset,
         all,
         last,
@@ -389,6 +399,9 @@ fn run_command(args: RunArgs) -> Result<()> {
     }
     if let Some(s) = split {
         cfg.data.split = s;
+    }
+    if let Some(s) = splits {
+        cfg.data.splits = s.display().to_string();
     }
     if let Some(d) = dataset {
         cfg.data.dataset = d.display().to_string();

@@ -266,6 +266,24 @@ impl Scope {
             folds.test_ids(fold)?,
         ))
     }
+
+    /// The test images of fold `fold` in a split file (`cornell-data split --write FILE`).
+    pub fn fold_of_file(
+        dataset: &GraspDataset,
+        file: &std::path::Path,
+        fold: usize,
+    ) -> anyhow::Result<Scope> {
+        let split = cornell_data::split_file::SplitFile::read(file)?;
+        let folds = split.folds(dataset, file)?;
+        Ok(Scope::Images(
+            format!(
+                "fold {fold} ({}-wise, {}) test",
+                split.method,
+                file.display()
+            ),
+            folds.test_ids(fold)?,
+        ))
+    }
 }
 
 /// Scores the top-1 grasp of every image in `scope` under `protocol`. `path` names the

@@ -8,7 +8,7 @@ use detector::config::TrainConfig;
 pub const CPU_SMALL: &str = include_str!("../../../configs/cpu-small.toml");
 
 /// The command-line options that describe a config, shared by `train` and `train crossval`:
-/// `--config FILE`, `--set KEY=VALUE` (repeatable) and `--dataset DIR`.
+/// `--config FILE`, `--set KEY=VALUE` (repeatable), `--dataset DIR` and `--splits FILE`.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct ConfigArgs {
     /// TOML overlay over the paper's defaults (see configs/). Without --config and --dataset,
@@ -21,12 +21,19 @@ pub struct ConfigArgs {
     /// Cornell dataset folder (default: the embedded data/cornell-synth).
     #[arg(long)]
     pub dataset: Option<std::path::PathBuf>,
+    /// A split file (`cornell-data split --write FILE`) naming every image's fold, used
+    /// instead of folds computed from data.split and run.seed (sets data.splits).
+    #[arg(long)]
+    pub splits: Option<std::path::PathBuf>,
 }
 
 impl ConfigArgs {
     /// Whether any of the three options was given.
     pub fn any(&self) -> bool {
-        self.config.is_some() || !self.set.is_empty() || self.dataset.is_some()
+        self.config.is_some()
+            || !self.set.is_empty()
+            || self.dataset.is_some()
+            || self.splits.is_some()
     }
 
     /// The config these options describe: the paper's defaults, then `--config` — or, when
@@ -44,6 +51,9 @@ impl ConfigArgs {
         }
         if let Some(d) = &self.dataset {
             cfg.data.dataset = d.display().to_string();
+        }
+        if let Some(s) = &self.splits {
+            cfg.data.splits = s.display().to_string();
         }
         flags(&mut cfg);
         for s in &self.set {
