@@ -94,3 +94,45 @@ fn checkpoint_corpus() {
     // The hand-made seed `small-valid` is a well-formed checkpoint.
     assert!(valid >= 1);
 }
+
+/// The rectangles an import parser returns have finite centres and positive sizes.
+fn finite_positive(rects: impl IntoIterator<Item = grasp_geom::GraspRect>) {
+    for r in rects {
+        assert!(
+            r.cx.is_finite() && r.cy.is_finite() && r.w > 0.0 && r.h > 0.0,
+            "{r:?}"
+        );
+    }
+}
+
+fn grasps(labels: Vec<cornell_data::import::ParsedLabel>) -> Vec<grasp_geom::GraspRect> {
+    labels
+        .into_iter()
+        .filter_map(|l| l.grasp.map(|g| g.0))
+        .collect()
+}
+
+#[test]
+fn import_parsers_corpus() {
+    use cornell_data::import::{csv, cvat, dota, labelme};
+    for (name, bytes) in corpus("import_csv") {
+        if let Some(Ok(l)) = text(&bytes).map(|t| csv::parse(t, Path::new(&name))) {
+            finite_positive(grasps(l));
+        }
+    }
+    for (name, bytes) in corpus("import_cvat") {
+        if let Some(Ok(l)) = text(&bytes).map(|t| cvat::parse(t, Path::new(&name))) {
+            finite_positive(grasps(l));
+        }
+    }
+    for (name, bytes) in corpus("import_labelme") {
+        if let Some(Ok(l)) = text(&bytes).map(|t| labelme::parse(t, Path::new(&name))) {
+            finite_positive(grasps(l));
+        }
+    }
+    for (name, bytes) in corpus("import_dota") {
+        if let Some(Ok(l)) = text(&bytes).map(|t| dota::parse(t, Path::new(&name))) {
+            finite_positive(l.into_iter().map(|g| g.0));
+        }
+    }
+}

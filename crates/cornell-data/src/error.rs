@@ -161,6 +161,27 @@ pub enum DataError {
         /// What is wrong.
         message: String,
     },
+    /// A malformed element of a structured label file (a JSON shape, say), named by its
+    /// place in the file.
+    #[error("{}: {element}: {message}", path.display())]
+    LabelElement {
+        /// The label file.
+        path: PathBuf,
+        /// Where in it: `shapes[2]`.
+        element: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A malformed camera file, naming the key.
+    #[error("{}: {key}: {message}", path.display())]
+    Camera {
+        /// The camera file.
+        path: PathBuf,
+        /// The key (`camera_matrix.data[2]`).
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A fold number or split setting outside what is defined.
     #[error("{0}")]
     Split(String),

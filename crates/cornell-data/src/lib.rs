@@ -7,25 +7,32 @@
 //!   with errors that name the file and line ([`DataError`]).
 //! - [`format`]: the seam a dataset format implements ([`format::Format`]) and the list of
 //!   registered ones ([`format::FORMATS`]).
-//! - [`split`] builds the seeded five-fold image-wise and object-wise cross validation.
+//! - [`split`] builds the seeded five-fold image-wise and object-wise cross validation;
+//!   [`split_file`] writes the folds of every image to a file and reads them back.
 //! - [`augment`] is the paper's augmentation (centre crop 320, pad 50, shift ±50, rotate,
 //!   resize 512) and the test-time centre crop.
 //! - [`depth`]: which channels a run reads ([`depth::InputKind`]) and depth images made
 //!   ready for the network (holes filled, normalised per image).
 //! - [`synth`] writes a synthetic dataset in the exact Cornell or Jacquard format.
+//! - [`import`] reads the labels of other tools (CSV, DOTA, CVAT, labelme, Jacquard) into a
+//!   new dataset in the Cornell layout, and writes a dataset out in Jacquard's.
 //! - [`draw`] draws grasp rectangles for a person to look at.
+//! - [`camera_file`] reads a camera's calibration (ROS YAML, RealSense JSON, r2grasp TOML).
 //!
 //! Geometry (rectangles, angles, IoU) comes from [`grasp_geom`]; see its docs for the one
 //! angle convention.
 
 pub mod augment;
+pub mod camera_file;
 mod dataset;
 pub mod depth;
 pub mod draw;
 mod error;
 pub mod format;
 mod id;
+pub mod import;
 pub mod split;
+pub mod split_file;
 pub mod synth;
 
 pub use dataset::{

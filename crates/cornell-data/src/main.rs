@@ -8,7 +8,9 @@ use clap::{Parser, Subcommand};
 use cornell_data::augment::{AugmentKey, TestTransform, TrainAugment};
 use cornell_data::depth::{InputKind, prepare_depth};
 use cornell_data::draw::{NEGATIVE, POSITIVE, depth_picture, draw_grasp, grid};
+use cornell_data::import::{ImportOptions, Source};
 use cornell_data::split::{Folds, SplitConfig, SplitKind};
+use cornell_data::split_file::SplitFile;
 use cornell_data::synth::SynthConfig;
 use cornell_data::z_file::read_z_file;
 use cornell_data::{DatasetFormat, GraspDataset, OpenOptions, embedded_dataset_dir};
@@ -50,6 +52,31 @@ enum Command {
         /// Also decode every image fully (catches truncated PNGs).
         #[arg(long)]
         verify: bool,
+    },
+    /// Write the fold of every image to a split file, for `train --splits FILE` (and eval):
+    /// the same folds on any machine, whatever later changes the split code.
+    Split {
+        /// Dataset folder. Default: the embedded data/cornell-synth.
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// Dataset format: auto, cornell or jacquard.
+        #[arg(long, default_value = "auto")]
+        format: DatasetFormat,
+        /// image or object.
+        #[arg(long, default_value = "image", value_parser = ["image", "object"])]
+        split: String,
+        /// z.txt (image → object). Default: DATASET/z.txt when it exists.
+        #[arg(long)]
+        z: Option<PathBuf>,
+        /// Shuffle seed (run.seed of the runs that are to use these folds).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Number of folds.
+        #[arg(long, default_value_t = 5)]
+        folds: usize,
+        /// The split file to write (JSON).
+        #[arg(long)]
+        write: PathBuf,
     },
     /// Write a synthetic dataset in the exact Cornell (or Jacquard) format.
     Synth {
@@ -108,6 +135,47 @@ enum Command {
         #[arg(long, default_value = "rgb")]
         input: InputKind,
         /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Import labels from another tool into a new dataset in the Cornell layout (flat
+    /// pcdNNNN* files, z.txt when objects are known, sources.tsv naming each image's source).
+    /// Everything is parsed and checked before anything is written.
+    Import {
+        /// The label format: csv (image,x,y,w,h,angle_deg[,label] rows), dota (a folder of
+        /// NAME.txt), cvat (CVAT for images 1.1 XML), labelme (a JSON file or a folder of
+        /// them), jacquard (a Jacquard dataset folder, given as --images).
+        #[arg(long)]
+        from: Source,
+        /// The folder the labels' image names are relative to (jacquard: the dataset).
+        #[arg(long)]
+        images: PathBuf,
+        /// The label file or folder (not for jacquard).
+        #[arg(long)]
+        labels: Option<PathBuf>,
+        /// A folder of NAME.tiff depth images (float32 metres), one per image NAME.png.
+        #[arg(long)]
+        depth: Option<PathBuf>,
+        /// A CSV of image,object rows naming each image's object (for object-wise splits).
+        #[arg(long)]
+        objects: Option<PathBuf>,
+        /// The new dataset folder (absent or empty).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write a dataset in another layout: jacquard (object folders of N_ID_* files; the
+    /// negative rectangles are left out, as Jacquard has none).
+    Export {
+        /// Dataset folder. Default: the embedded data/cornell-synth.
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// Dataset format of --dataset: auto, cornell or jacquard.
+        #[arg(long, default_value = "auto")]
+        format: DatasetFormat,
+        /// The layout to write.
+        #[arg(long, value_parser = ["jacquard"])]
+        to: String,
+        /// The new folder (absent or empty).
         #[arg(long)]
         out: PathBuf,
     },
@@ -310,6 +378,38 @@ fn run(cli: Cli) -> Result<()> {
             let ds = open(dataset, z, format)?;
             inspect(&ds, split.parse()?, seed, folds, verify)
         }
+        Command::Split {
+            dataset,
+            format,
+            split,
+            z,
+            seed,
+            folds,
+            write,
+        } => {
+            let ds = open(dataset, z, format)?;
+            let config = SplitConfig {
+                kind: split.parse()?,
+                num_folds: folds,
+                seed,
+            };
+            let made = Folds::new(&ds.ids(), ds.objects(), config)?;
+            for w in made.warnings() {
+                eprintln!("warning: {w}");
+            }
+            SplitFile::of(&ds, &made).write(&write)?;
+            println!(
+                "wrote {} ({split}-wise, seed {seed}: {} images in folds of {})",
+                write.display(),
+                ds.samples().len(),
+                made.fold_sizes()
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join(" / ")
+            );
+            Ok(())
+        }
         Command::Synth {
             format,
             size,
@@ -345,6 +445,59 @@ fn run(cli: Cli) -> Result<()> {
                 s.negatives,
                 out.display()
             );
+            Ok(())
+        }
+        Command::Import {
+            from,
+            images,
+            labels,
+            depth,
+            objects,
+            out,
+        } => {
+            let read = cornell_data::import::read(&ImportOptions {
+                from,
+                images,
+                labels,
+                depth,
+                objects,
+            })?;
+            let s = cornell_data::import::write_cornell(read, &out)?;
+            for skipped in &s.skipped {
+                eprintln!("warning: left out {skipped}");
+            }
+            println!(
+                "wrote {} images ({} positive, {} negative rectangles{}) to {} (Cornell layout)",
+                s.images,
+                s.positives,
+                s.negatives,
+                s.objects
+                    .map_or_else(String::new, |n| format!(", {n} objects")),
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Export {
+            dataset,
+            format,
+            to: _,
+            out,
+        } => {
+            let ds = open(dataset, None, format)?;
+            let s = cornell_data::import::export::export_jacquard(&ds, &out)?;
+            println!(
+                "wrote {} images of {} objects ({} positive rectangles) to {} (Jacquard layout)",
+                s.images,
+                s.objects,
+                s.positives,
+                out.display()
+            );
+            if s.dropped_negatives > 0 {
+                eprintln!(
+                    "warning: left out {} negative rectangles (Jacquard has no negative labels)",
+                    s.dropped_negatives
+                );
+            }
             Ok(())
         }
         Command::Show {

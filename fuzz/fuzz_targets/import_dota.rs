@@ -1,0 +1,14 @@
+//! `cornell-data import --from dota`'s parser: any bytes give Ok or an error naming the file
+//! and line (or element), never a panic; every rectangle it returns has finite, positive sizes.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    if let Ok(text) = std::str::from_utf8(data) {
+        if let Ok(grasps) = cornell_data::import::dota::parse(text, std::path::Path::new("fuzz")) {
+            for (r, _) in grasps {
+                assert!(r.cx.is_finite() && r.cy.is_finite() && r.w > 0.0 && r.h > 0.0);
+            }
+        }
+    }
+});
