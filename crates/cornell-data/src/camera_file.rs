@@ -329,6 +329,50 @@ pub fn parse_toml(text: &str, path: &Path) -> Result<Camera> {
     })
 }
 
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GripperToml {
+    max_opening: f64,
+    jaw_width: f64,
+    finger_depth: f64,
+}
+
+/// Reads a gripper TOML file (`max_opening`, `jaw_width`, `finger_depth`, in metres, each
+/// finite and positive).
+pub fn read_gripper(path: &Path) -> Result<grasp_geom::Gripper> {
+    let size = std::fs::metadata(path).map_err(DataError::io(path))?.len();
+    if size > MAX_BYTES {
+        return Err(bad(
+            path,
+            "",
+            format!("{size} bytes, more than a gripper file's {MAX_BYTES}"),
+        ));
+    }
+    let text = std::fs::read_to_string(path).map_err(DataError::io(path))?;
+    let g: GripperToml = toml::from_str(&text).map_err(|e| {
+        let key = e.message().split('`').nth(1).unwrap_or("").to_string();
+        bad(path, &key, e.to_string().trim())
+    })?;
+    for (key, v) in [
+        ("max_opening", g.max_opening),
+        ("jaw_width", g.jaw_width),
+        ("finger_depth", g.finger_depth),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(bad(
+                path,
+                key,
+                format!("must be finite and positive (metres), got {v}"),
+            ));
+        }
+    }
+    Ok(grasp_geom::Gripper {
+        max_opening: g.max_opening,
+        jaw_width: g.jaw_width,
+        finger_depth: g.finger_depth,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -456,6 +500,28 @@ extrinsics = [[1.0, 0.0, 0.0, 0.1], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.5], 
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("cam.toml: lens: "), "{e}");
+    }
+
+    #[test]
+    fn grippers_read_in_metres() {
+        let t = tempfile::tempdir().unwrap();
+        let f = t.path().join("gripper.toml");
+        std::fs::write(
+            &f,
+            "max_opening = 0.085\njaw_width = 0.02\nfinger_depth = 0.04\n",
+        )
+        .unwrap();
+        assert_eq!(read_gripper(&f).unwrap().max_opening, 0.085);
+        std::fs::write(
+            &f,
+            "max_opening = 0.0\njaw_width = 0.02\nfinger_depth = 0.04\n",
+        )
+        .unwrap();
+        let e = read_gripper(&f).unwrap_err().to_string();
+        assert!(
+            e.ends_with("gripper.toml: max_opening: must be finite and positive (metres), got 0"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -26,6 +26,23 @@ struct Cli {
     command: Command,
 }
 
+/// The folds of a dataset: `--split`, `--z`, `--seed`, `--folds`.
+#[derive(clap::Args)]
+struct FoldArgs {
+    /// image or object.
+    #[arg(long, default_value = "image", value_parser = ["image", "object"])]
+    split: String,
+    /// z.txt (image → object). Default: DATASET/z.txt when it exists.
+    #[arg(long)]
+    z: Option<PathBuf>,
+    /// Shuffle seed of the split.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Number of folds.
+    #[arg(long, default_value_t = 5)]
+    folds: usize,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Count images, rectangles, dropped NaN rectangles and objects, and show the folds.
@@ -37,18 +54,9 @@ enum Command {
         /// Dataset format: auto (detected from the file names), cornell or jacquard.
         #[arg(long, default_value = "auto")]
         format: DatasetFormat,
-        /// Split to show the fold sizes of.
-        #[arg(long, default_value = "image", value_parser = ["image", "object"])]
-        split: String,
-        /// z.txt (image → object). Default: DATASET/z.txt when it exists.
-        #[arg(long)]
-        z: Option<PathBuf>,
-        /// Shuffle seed of the split.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Number of folds.
-        #[arg(long, default_value_t = 5)]
-        folds: usize,
+        /// The split to show the fold sizes of.
+        #[command(flatten)]
+        folds: FoldArgs,
         /// Also decode every image fully (catches truncated PNGs).
         #[arg(long)]
         verify: bool,
@@ -62,21 +70,37 @@ enum Command {
         /// Dataset format: auto, cornell or jacquard.
         #[arg(long, default_value = "auto")]
         format: DatasetFormat,
-        /// image or object.
-        #[arg(long, default_value = "image", value_parser = ["image", "object"])]
-        split: String,
-        /// z.txt (image → object). Default: DATASET/z.txt when it exists.
-        #[arg(long)]
-        z: Option<PathBuf>,
-        /// Shuffle seed (run.seed of the runs that are to use these folds).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Number of folds.
-        #[arg(long, default_value_t = 5)]
-        folds: usize,
+        /// The folds to write (--seed: the run.seed of the runs that are to use them).
+        #[command(flatten)]
+        folds: FoldArgs,
         /// The split file to write (JSON).
         #[arg(long)]
         write: PathBuf,
+    },
+    /// Every labelled rectangle as a gripper pose in metres (JSON on stdout): the camera-frame
+    /// centre, rotation and quaternion, the opening width and jaw size, the depth it came
+    /// from, the base-frame pose when the camera has extrinsics, and whether a gripper fits.
+    /// Reads each image's depth (float32 metres); checks a dataset's labels in millimetres.
+    Pose {
+        /// Dataset folder. Default: the embedded data/cornell-synth.
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// Dataset format: auto, cornell or jacquard.
+        #[arg(long, default_value = "auto")]
+        format: DatasetFormat,
+        /// The camera: ROS CameraInfo .yaml, RealSense intrinsics .json or r2grasp .toml.
+        #[arg(long)]
+        camera: PathBuf,
+        /// A gripper TOML (max_opening, jaw_width, finger_depth in metres): flags grasps it
+        /// cannot open to.
+        #[arg(long)]
+        gripper: Option<PathBuf>,
+        /// Approach against the fitted surface normal instead of along the optical axis.
+        #[arg(long)]
+        normal: bool,
+        /// Only this image (its name).
+        #[arg(long)]
+        id: Option<String>,
     },
     /// Write a synthetic dataset in the exact Cornell (or Jacquard) format.
     Synth {
@@ -179,6 +203,66 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// One image's labelled rectangles with their metric poses (`cornell-data pose`).
+fn pose_json(
+    s: &cornell_data::GraspSample,
+    camera: &grasp_geom::Camera,
+    approach: grasp_geom::Approach,
+    gripper: Option<&grasp_geom::Gripper>,
+) -> Result<serde_json::Value> {
+    camera
+        .check_size(s.width, s.height)
+        .with_context(|| format!("{}", s.files.image.display()))?;
+    let depth = s.load_depth()?.with_context(|| {
+        format!(
+            "{}: no depth image beside it (the pose reads one for every image)",
+            s.files.image.display()
+        )
+    })?;
+    let map = grasp_geom::DepthMap {
+        width: depth.width,
+        height: depth.height,
+        metres: &depth.data,
+    };
+    let rects = s
+        .positives
+        .iter()
+        .map(|r| (r, true))
+        .chain(s.negatives.iter().map(|r| (r, false)));
+    let mut grasps = Vec::new();
+    for (r, positive) in rects {
+        let mut g = serde_json::json!({
+            "x": r.cx, "y": r.cy, "w": r.w, "h": r.h, "angle_deg": r.angle.degrees(),
+            "positive": positive,
+        });
+        match grasp_geom::grasp_pose(r, &map, camera, approach, gripper) {
+            Ok(m) => {
+                let pose = |p: &grasp_geom::GraspPose| {
+                    serde_json::json!({
+                        "position_m": p.position,
+                        "quaternion_xyzw": p.quaternion,
+                        "rotation": p.rotation,
+                    })
+                };
+                g["pose"] = pose(&m.camera);
+                if let Some(b) = &m.base {
+                    g["base_pose"] = pose(b);
+                }
+                g["width_m"] = m.width.into();
+                g["jaw_m"] = m.jaw.into();
+                g["depth_m"] = m.depth.into();
+                g["depth_readings"] = m.readings.into();
+                if let Some(fits) = m.fits {
+                    g["fits_gripper"] = fits.into();
+                }
+            }
+            Err(e) => g["no_pose"] = e.to_string().into(),
+        }
+        grasps.push(g);
+    }
+    Ok(serde_json::json!({"id": s.name, "grasps": grasps}))
 }
 
 fn open(
@@ -369,10 +453,13 @@ fn run(cli: Cli) -> Result<()> {
         Command::Inspect {
             dataset,
             format,
-            split,
-            z,
-            seed,
-            folds,
+            folds:
+                FoldArgs {
+                    split,
+                    z,
+                    seed,
+                    folds,
+                },
             verify,
         } => {
             let ds = open(dataset, z, format)?;
@@ -381,10 +468,13 @@ fn run(cli: Cli) -> Result<()> {
         Command::Split {
             dataset,
             format,
-            split,
-            z,
-            seed,
-            folds,
+            folds:
+                FoldArgs {
+                    split,
+                    z,
+                    seed,
+                    folds,
+                },
             write,
         } => {
             let ds = open(dataset, z, format)?;
@@ -408,6 +498,41 @@ fn run(cli: Cli) -> Result<()> {
                     .collect::<Vec<_>>()
                     .join(" / ")
             );
+            Ok(())
+        }
+        Command::Pose {
+            dataset,
+            format,
+            camera,
+            gripper,
+            normal,
+            id,
+        } => {
+            let ds = open(dataset, None, format)?;
+            let cam = cornell_data::camera_file::read_camera(&camera)?;
+            let grip = gripper
+                .as_deref()
+                .map(cornell_data::camera_file::read_gripper)
+                .transpose()?;
+            let approach = if normal {
+                grasp_geom::Approach::SurfaceNormal
+            } else {
+                grasp_geom::Approach::OpticalAxis
+            };
+            let samples: Vec<&cornell_data::GraspSample> = match &id {
+                Some(name) => vec![ds.get(ds.find(name)?)?],
+                None => ds.samples().iter().collect(),
+            };
+            let mut images = Vec::new();
+            for s in samples {
+                images.push(pose_json(s, &cam, approach, grip.as_ref())?);
+            }
+            let out = serde_json::json!({
+                "camera": camera.display().to_string(),
+                "approach": if normal { "surface normal" } else { "optical axis" },
+                "images": images,
+            });
+            println!("{}", serde_json::to_string_pretty(&out)?);
             Ok(())
         }
         Command::Synth {

@@ -78,8 +78,12 @@ pub struct Table1Args {
     /// `key=value` overlays applied last (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
+    /// A split file (`cornell-data split --write FILE`, repeatable): the runs of the split it
+    /// was made for (its method, image or object) use its folds.
+    #[arg(long = "split-file", value_name = "FILE")]
+    split_files: Vec<PathBuf>,
     /// Train nothing: merge the folds finished in --out into table1.md / table1.json.
-    #[arg(long, conflicts_with_all = ["dataset", "tiny", "anchors", "splits", "folds", "set"])]
+    #[arg(long, conflicts_with_all = ["dataset", "tiny", "anchors", "splits", "folds", "set", "split_files"])]
     report: bool,
 }
 
@@ -127,6 +131,7 @@ fn table1(args: Table1Args) -> Result<()> {
         splits,
         folds,
         set,
+        split_files,
         report,
     } = args;
     let table = if report {
@@ -141,6 +146,7 @@ fn table1(args: Table1Args) -> Result<()> {
             splits: splits.unwrap_or_else(|| vec![SplitKind::Image, SplitKind::Object]),
             folds: folds.unwrap_or_else(|| (1..=table1::FOLDS).collect()),
             sets: set,
+            split_files: table1::split_files_by_kind(&split_files)?,
             quiet: tiny,
         })?
     };

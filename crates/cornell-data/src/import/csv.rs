@@ -25,12 +25,7 @@ pub fn read(file: &Path, images: &Path) -> Result<Vec<ImportedImage>> {
 
 /// Parses the rows of a CSV text; `file` names it in errors.
 pub fn parse(text: &str, file: &Path) -> Result<Vec<ParsedLabel>> {
-    let mut reader = ::csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(::csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_bytes());
+    let mut reader = reader(text);
     let mut out = Vec::new();
     for record in reader.records() {
         let record = record.map_err(|e| csv_error(file, e))?;
@@ -72,6 +67,17 @@ pub fn parse(text: &str, file: &Path) -> Result<Vec<ParsedLabel>> {
         });
     }
     Ok(out)
+}
+
+/// The reader of r2grasp's CSV files: no header row (a first row of names is skipped by
+/// the caller), rows of any length, fields trimmed, `#` comment rows.
+pub(crate) fn reader(text: &str) -> ::csv::Reader<&[u8]> {
+    ::csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(::csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes())
 }
 
 /// A CSV reader's error, naming the file (and the line where it has one).

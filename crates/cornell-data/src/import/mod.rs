@@ -276,12 +276,7 @@ pub(crate) fn read_bounded(file: &Path, max: u64) -> Result<String> {
 /// Reads `image,object` rows (a header row `image,object` is skipped).
 fn read_objects(file: &Path) -> Result<BTreeMap<String, String>> {
     let text = read_bounded(file, csv::MAX_BYTES)?;
-    let mut reader = ::csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(::csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_bytes());
+    let mut reader = csv::reader(&text);
     let mut out = BTreeMap::new();
     for record in reader.records() {
         let record = record.map_err(|e| csv::csv_error(file, e))?;
@@ -370,7 +365,9 @@ pub fn resolve(labels: Vec<ParsedLabel>, file: &Path, images: &Path) -> Result<V
         };
         match label.grasp {
             Some((rect, polarity)) => out.add(&label.image, &path, rect, polarity),
-            None => out.touch(&label.image, &path),
+            None => {
+                out.touch(&label.image, &path);
+            }
         }
     }
     Ok(out.finish())
@@ -405,25 +402,16 @@ pub(crate) struct Collector {
 impl Collector {
     /// Adds a rectangle of `name` (its file `image`).
     pub(crate) fn add(&mut self, name: &str, image: &Path, rect: GraspRect, polarity: Polarity) {
-        let entry = self
-            .by_name
-            .entry(name.to_string())
-            .or_insert_with(|| ImportedImage {
-                image: image.to_path_buf(),
-                name: name.to_string(),
-                positives: Vec::new(),
-                negatives: Vec::new(),
-                object: None,
-                depth: None,
-            });
+        let entry = self.touch(name, image);
         match polarity {
             Polarity::Positive => entry.positives.push(rect),
             Polarity::Negative => entry.negatives.push(rect),
         }
     }
 
-    /// An image with no rectangle yet (a label file without labels), so that it is reported.
-    pub(crate) fn touch(&mut self, name: &str, image: &Path) {
+    /// The image `name`, added without rectangles when it is new (a label file without
+    /// labels still lists its image, so that it is reported).
+    pub(crate) fn touch(&mut self, name: &str, image: &Path) -> &mut ImportedImage {
         self.by_name
             .entry(name.to_string())
             .or_insert_with(|| ImportedImage {
@@ -433,7 +421,7 @@ impl Collector {
                 negatives: Vec::new(),
                 object: None,
                 depth: None,
-            });
+            })
     }
 
     pub(crate) fn finish(self) -> Vec<ImportedImage> {

@@ -185,8 +185,35 @@ pub struct Table1Options {
     pub folds: Vec<usize>,
     /// Extra `key=value` overlays applied last.
     pub sets: Vec<String>,
+    /// Split files by the split they serve (`data.splits` of that split's runs).
+    pub split_files: Vec<(SplitKind, PathBuf)>,
     /// Quiet training.
     pub quiet: bool,
+}
+
+/// The split files `--split-file` names, each serving the split its `method` names (`image`
+/// or `object`; one file per split).
+pub fn split_files_by_kind(files: &[PathBuf]) -> Result<Vec<(SplitKind, PathBuf)>> {
+    let mut out: Vec<(SplitKind, PathBuf)> = Vec::new();
+    for f in files {
+        let file = cornell_data::split_file::SplitFile::read(f)?;
+        let kind: SplitKind = file.method.parse().map_err(|_| {
+            anyhow::anyhow!(
+                "{}: method `{}`; table1's splits are image and object",
+                f.display(),
+                file.method
+            )
+        })?;
+        if let Some((_, other)) = out.iter().find(|(k, _)| *k == kind) {
+            anyhow::bail!(
+                "{} and {} are both {kind}-wise split files: give one per split",
+                other.display(),
+                f.display()
+            );
+        }
+        out.push((kind, f.clone()));
+    }
+    Ok(out)
 }
 
 /// One cell of the table: a row's cross validation on one split.
@@ -224,6 +251,9 @@ fn load_config(opts: &Table1Options, file: &str, split: SplitKind) -> Result<Tra
         cfg.data.dataset = d.display().to_string();
     }
     cfg.data.split = split;
+    if let Some((_, file)) = opts.split_files.iter().find(|(k, _)| *k == split) {
+        cfg.data.splits = file.display().to_string();
+    }
     for s in &opts.sets {
         cfg = cfg.set(s)?;
     }
@@ -440,6 +470,7 @@ mod tests {
             splits: vec![SplitKind::Object],
             folds: vec![1],
             sets: vec![],
+            split_files: vec![(SplitKind::Object, PathBuf::from("object.json"))],
             quiet: true,
         };
         for row in &TABLE1 {
@@ -448,7 +479,16 @@ mod tests {
             assert_eq!(c.model.net.anchors.scales, row.anchors.scales());
             assert_eq!(c.run.max_steps, 1);
             assert_eq!(c.data.split, SplitKind::Object);
+            assert_eq!(c.data.splits, "object.json");
         }
+        // The image-wise runs have no file: their folds are computed.
+        assert_eq!(
+            load_config(&opts, TABLE1[0].config, SplitKind::Image)
+                .unwrap()
+                .data
+                .splits,
+            ""
+        );
         for a in Anchors::ALL {
             assert_eq!(a.rows().count(), 2);
             training_config(&opts, a, SplitKind::Image).unwrap();
