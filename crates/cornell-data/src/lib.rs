@@ -17,6 +17,8 @@
 //! - [`import`] reads the labels of other tools (CSV, DOTA, CVAT, labelme, Jacquard) into a
 //!   new dataset in the Cornell layout, and writes a dataset out in Jacquard's.
 //! - [`draw`] draws grasp rectangles for a person to look at.
+//! - [`depth_file`] reads depth in the units cameras write (16-bit PNG, float/16-bit TIFF,
+//!   `.npy`) into metres, missing readings as NaN.
 //! - [`camera_file`] reads a camera's calibration (ROS YAML, RealSense JSON, r2grasp TOML).
 //!
 //! Geometry (rectangles, angles, IoU) comes from [`grasp_geom`]; see its docs for the one
@@ -26,6 +28,7 @@ pub mod augment;
 pub mod camera_file;
 mod dataset;
 pub mod depth;
+pub mod depth_file;
 pub mod draw;
 mod error;
 pub mod format;

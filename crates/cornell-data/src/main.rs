@@ -80,7 +80,8 @@ enum Command {
     /// Every labelled rectangle as a gripper pose in metres (JSON on stdout): the camera-frame
     /// centre, rotation and quaternion, the opening width and jaw size, the depth it came
     /// from, the base-frame pose when the camera has extrinsics, and whether a gripper fits.
-    /// Reads each image's depth (float32 metres); checks a dataset's labels in millimetres.
+    /// Reads each image's depth (float32 metres, or 16-bit units times the camera's
+    /// depth_unit); checks a dataset's labels in millimetres.
     Pose {
         /// Dataset folder. Default: the embedded data/cornell-synth.
         #[arg(long)]
@@ -215,12 +216,13 @@ fn pose_json(
     camera
         .check_size(s.width, s.height)
         .with_context(|| format!("{}", s.files.image.display()))?;
-    let depth = s.load_depth()?.with_context(|| {
+    let path = s.files.depth.as_deref().with_context(|| {
         format!(
             "{}: no depth image beside it (the pose reads one for every image)",
             s.files.image.display()
         )
     })?;
+    let depth = cornell_data::depth_file::read_depth(path, camera.depth_unit)?;
     let map = grasp_geom::DepthMap {
         width: depth.width,
         height: depth.height,

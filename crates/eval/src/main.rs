@@ -164,13 +164,25 @@ struct DetectArgs {
     #[arg(long, requires = "images")]
     overlays: Option<PathBuf>,
     /// With --image: its depth image (float32 TIFF, metres), for a network that reads depth
-    /// (data.input rgd, rgbd or depth). Default: pcdNNNNd.tiff beside pcdNNNNr.png,
+    /// (data.input rgd, rgbd or depth) and for --camera. Default: pcdNNNNd.tiff beside pcdNNNNr.png,
     /// N_ID_perfect_depth.tiff beside Jacquard's N_ID_RGB.png.
     #[arg(long, conflicts_with = "images")]
     depth: Option<PathBuf>,
     /// With --image: draw the grasps into this PNG.
     #[arg(long, conflicts_with = "images")]
     out: Option<PathBuf>,
+    /// With --image: a camera (ROS CameraInfo .yaml, RealSense .json, r2grasp .toml) to give
+    /// each grasp its pose in metres, from the depth image (--depth, else the one beside
+    /// the image; 16-bit units times the camera's depth_unit, or float32 metres).
+    #[arg(long, conflicts_with = "images")]
+    camera: Option<PathBuf>,
+    /// With --camera: a gripper TOML (max_opening, jaw_width, finger_depth in metres); each
+    /// pose says whether it fits.
+    #[arg(long, requires = "camera")]
+    gripper: Option<PathBuf>,
+    /// With --camera: approach against the fitted surface normal, not along the optical axis.
+    #[arg(long, requires = "camera")]
+    normal: bool,
     /// Grasps to print, keep and draw per image (1 = the single-grasp answer).
     #[arg(long, default_value_t = 1)]
     top: usize,
@@ -460,6 +472,9 @@ fn detect_command(args: DetectArgs) -> Result<()> {
         overlays,
         depth,
         out,
+        camera,
+        gripper,
+        normal,
         top,
         device,
     } = args;
@@ -484,12 +499,14 @@ fn detect_command(args: DetectArgs) -> Result<()> {
         return Ok(());
     };
     let img = cornell_data::load_rgb(&image)?;
+    let depth_file = depth.clone();
     let depth = match (detector.input().uses_depth(), depth) {
-        (false, Some(d)) => bail!(
-            "--depth {}: this network reads data.input = \"rgb\" and no depth",
+        (false, Some(d)) if camera.is_none() => bail!(
+            "--depth {}: this network reads data.input = \"rgb\" and no depth (give --camera \
+             to turn grasps into poses with it)",
             d.display()
         ),
-        (false, None) => None,
+        (false, _) => None,
         (true, d) => {
             let path = match d {
                 Some(p) => p,
@@ -504,6 +521,21 @@ fn detect_command(args: DetectArgs) -> Result<()> {
         .take(top)
         .map(|g| PredictedGrasp::from_rect(&g.rect, g.score))
         .collect();
+    let mut shown = serde_json::to_value(&shown)?;
+    if let Some(camera) = &camera {
+        let poses = metric_poses(
+            &image,
+            &img,
+            depth_file.as_deref(),
+            camera,
+            gripper.as_deref(),
+            normal,
+            &grasps[..top.min(grasps.len())],
+        )?;
+        for (g, pose) in shown.as_array_mut().expect("a list").iter_mut().zip(poses) {
+            g.as_object_mut().expect("an object").extend(pose);
+        }
+    }
     println!(
         "{}",
         serde_json::to_string_pretty(&json!({
@@ -520,6 +552,66 @@ fn detect_command(args: DetectArgs) -> Result<()> {
         eprintln!("overlay: {}", o.display());
     }
     Ok(())
+}
+
+/// The metric pose fields of each grasp (`eval detect --camera`): `pose` (camera frame),
+/// `base_pose` with extrinsics, `width_m`, `jaw_m`, `depth_m`, `fits_gripper`; or `no_pose`
+/// with the reason.
+fn metric_poses(
+    image: &Path,
+    img: &image::RgbImage,
+    depth: Option<&Path>,
+    camera: &Path,
+    gripper: Option<&Path>,
+    normal: bool,
+    grasps: &[detector::Grasp],
+) -> Result<Vec<serde_json::Map<String, serde_json::Value>>> {
+    let cam = cornell_data::camera_file::read_camera(camera)?;
+    cam.check_size(img.width(), img.height())
+        .with_context(|| format!("{} with --camera {}", image.display(), camera.display()))?;
+    let grip = gripper
+        .map(cornell_data::camera_file::read_gripper)
+        .transpose()?;
+    let depth_path = match depth {
+        Some(p) => p.to_path_buf(),
+        None => detector::input::depth_beside(image)?,
+    };
+    let depth = cornell_data::depth_file::read_depth(&depth_path, cam.depth_unit)?;
+    let map = grasp_geom::DepthMap {
+        width: depth.width,
+        height: depth.height,
+        metres: &depth.data,
+    };
+    let approach = if normal {
+        grasp_geom::Approach::SurfaceNormal
+    } else {
+        grasp_geom::Approach::OpticalAxis
+    };
+    let pose = |p: &grasp_geom::GraspPose| json!({"position_m": p.position, "quaternion_xyzw": p.quaternion, "rotation": p.rotation});
+    Ok(grasps
+        .iter()
+        .map(|g| {
+            let mut m = serde_json::Map::new();
+            match grasp_geom::grasp_pose(&g.rect, &map, &cam, approach, grip.as_ref()) {
+                Ok(p) => {
+                    m.insert("pose".into(), pose(&p.camera));
+                    if let Some(b) = &p.base {
+                        m.insert("base_pose".into(), pose(b));
+                    }
+                    m.insert("width_m".into(), p.width.into());
+                    m.insert("jaw_m".into(), p.jaw.into());
+                    m.insert("depth_m".into(), p.depth.into());
+                    if let Some(f) = p.fits {
+                        m.insert("fits_gripper".into(), f.into());
+                    }
+                }
+                Err(e) => {
+                    m.insert("no_pose".into(), e.to_string().into());
+                }
+            }
+            m
+        })
+        .collect())
 }
 
 /// `eval serve`: the HTTP detection service.

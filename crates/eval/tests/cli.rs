@@ -130,6 +130,39 @@ fn run_detect_gallery_and_plot_on_a_trained_run() {
     assert_eq!(v["grasps"].as_array().unwrap().len(), 3, "{v}");
     assert_eq!(image::image_dimensions(&overlay).unwrap(), (640, 480));
 
+    // With a camera, each grasp also comes in metres, from the depth beside the image: with
+    // fx = fy and no distortion the opening is w·z/fx exactly (the pinhole closed form).
+    let cam = dir.path().join("camera.toml");
+    std::fs::write(
+        &cam,
+        "fx = 600.0\nfy = 600.0\ncx = 319.5\ncy = 239.5\nwidth = 640\nheight = 480\ndepth_unit = 1.0\n",
+    )
+    .unwrap();
+    let (ok, out, err) = eval(&[
+        "detect",
+        "--checkpoint",
+        r,
+        "--image",
+        img.to_str().unwrap(),
+        "--top",
+        "3",
+        "--camera",
+        cam.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let grasps = v["grasps"].as_array().unwrap();
+    assert_eq!(grasps.len(), 3, "{v}");
+    for g in grasps {
+        let (w, z) = (g["w"].as_f64().unwrap(), g["depth_m"].as_f64().unwrap());
+        assert!(
+            (g["width_m"].as_f64().unwrap() - w * z / 600.0).abs() < 1e-9,
+            "{g}"
+        );
+        assert!((0.5..1.0).contains(&z), "{g}");
+        assert_eq!(g["pose"]["quaternion_xyzw"].as_array().unwrap().len(), 4);
+    }
+
     // Batch detection: a folder (recursive) and a JPEG file given as such, one predictions
     // file `score` reads, an overlay per image.
     let jpeg = dir.path().join("camera_frame.jpg");
