@@ -329,6 +329,42 @@ pub fn parse_toml(text: &str, path: &Path) -> Result<Camera> {
     })
 }
 
+/// The JSON fields of a grasp's metric pose, as `cornell-data pose` and `eval detect
+/// --camera` print them: `pose` (camera frame: `position_m`, `quaternion_xyzw`, `rotation`),
+/// `base_pose` with extrinsics, `width_m`, `jaw_m`, `depth_m`, `depth_readings`,
+/// `fits_gripper` with a gripper; or `no_pose` with the reason.
+pub fn pose_fields(
+    result: &std::result::Result<grasp_geom::MetricGrasp, grasp_geom::PoseError>,
+) -> serde_json::Map<String, serde_json::Value> {
+    let pose = |p: &grasp_geom::GraspPose| {
+        serde_json::json!({
+            "position_m": p.position,
+            "quaternion_xyzw": p.quaternion,
+            "rotation": p.rotation,
+        })
+    };
+    let mut m = serde_json::Map::new();
+    match result {
+        Ok(g) => {
+            m.insert("pose".into(), pose(&g.camera));
+            if let Some(b) = &g.base {
+                m.insert("base_pose".into(), pose(b));
+            }
+            m.insert("width_m".into(), g.width.into());
+            m.insert("jaw_m".into(), g.jaw.into());
+            m.insert("depth_m".into(), g.depth.into());
+            m.insert("depth_readings".into(), g.readings.into());
+            if let Some(fits) = g.fits {
+                m.insert("fits_gripper".into(), fits.into());
+            }
+        }
+        Err(e) => {
+            m.insert("no_pose".into(), e.to_string().into());
+        }
+    }
+    m
+}
+
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct GripperToml {

@@ -239,29 +239,10 @@ fn pose_json(
             "x": r.cx, "y": r.cy, "w": r.w, "h": r.h, "angle_deg": r.angle.degrees(),
             "positive": positive,
         });
-        match grasp_geom::grasp_pose(r, &map, camera, approach, gripper) {
-            Ok(m) => {
-                let pose = |p: &grasp_geom::GraspPose| {
-                    serde_json::json!({
-                        "position_m": p.position,
-                        "quaternion_xyzw": p.quaternion,
-                        "rotation": p.rotation,
-                    })
-                };
-                g["pose"] = pose(&m.camera);
-                if let Some(b) = &m.base {
-                    g["base_pose"] = pose(b);
-                }
-                g["width_m"] = m.width.into();
-                g["jaw_m"] = m.jaw.into();
-                g["depth_m"] = m.depth.into();
-                g["depth_readings"] = m.readings.into();
-                if let Some(fits) = m.fits {
-                    g["fits_gripper"] = fits.into();
-                }
-            }
-            Err(e) => g["no_pose"] = e.to_string().into(),
-        }
+        let pose = grasp_geom::grasp_pose(r, &map, camera, approach, gripper);
+        g.as_object_mut()
+            .expect("an object")
+            .extend(cornell_data::camera_file::pose_fields(&pose));
         grasps.push(g);
     }
     Ok(serde_json::json!({"id": s.name, "grasps": grasps}))

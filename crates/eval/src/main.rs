@@ -554,9 +554,8 @@ fn detect_command(args: DetectArgs) -> Result<()> {
     Ok(())
 }
 
-/// The metric pose fields of each grasp (`eval detect --camera`): `pose` (camera frame),
-/// `base_pose` with extrinsics, `width_m`, `jaw_m`, `depth_m`, `fits_gripper`; or `no_pose`
-/// with the reason.
+/// The metric pose fields of each grasp (`eval detect --camera`), as
+/// [`cornell_data::camera_file::pose_fields`] writes them.
 fn metric_poses(
     image: &Path,
     img: &image::RgbImage,
@@ -587,29 +586,16 @@ fn metric_poses(
     } else {
         grasp_geom::Approach::OpticalAxis
     };
-    let pose = |p: &grasp_geom::GraspPose| json!({"position_m": p.position, "quaternion_xyzw": p.quaternion, "rotation": p.rotation});
     Ok(grasps
         .iter()
         .map(|g| {
-            let mut m = serde_json::Map::new();
-            match grasp_geom::grasp_pose(&g.rect, &map, &cam, approach, grip.as_ref()) {
-                Ok(p) => {
-                    m.insert("pose".into(), pose(&p.camera));
-                    if let Some(b) = &p.base {
-                        m.insert("base_pose".into(), pose(b));
-                    }
-                    m.insert("width_m".into(), p.width.into());
-                    m.insert("jaw_m".into(), p.jaw.into());
-                    m.insert("depth_m".into(), p.depth.into());
-                    if let Some(f) = p.fits {
-                        m.insert("fits_gripper".into(), f.into());
-                    }
-                }
-                Err(e) => {
-                    m.insert("no_pose".into(), e.to_string().into());
-                }
-            }
-            m
+            cornell_data::camera_file::pose_fields(&grasp_geom::grasp_pose(
+                &g.rect,
+                &map,
+                &cam,
+                approach,
+                grip.as_ref(),
+            ))
         })
         .collect())
 }

@@ -58,7 +58,9 @@ pub use iou::{intersection_area, rotated_iou};
 pub use metric::{GtMatch, RectangleMetric, ThresholdMode};
 pub use nms::{ScoredGrasp, rotated_nms};
 pub use polygon::ConvexPolygon;
-pub use pose::{Approach, DepthMap, GraspPose, Gripper, MetricGrasp, PoseError, grasp_pose};
+pub use pose::{
+    Approach, DepthMap, GraspPose, Gripper, MetricGrasp, PoseError, grasp_pose, median,
+};
 pub use raster::{raster_area, raster_iou};
 pub use rect::{GeomError, GraspRect, Point};
 pub use transform::Similarity;

@@ -181,8 +181,8 @@ pub fn grasp_pose(
     if samples.is_empty() {
         return Err(PoseError::NoDepth { pixels });
     }
-    let mut zs: Vec<f64> = samples.iter().map(|s| s.2).collect();
-    let z = median(&mut zs);
+    let zs: Vec<f64> = samples.iter().map(|s| s.2).collect();
+    let z = median(&zs);
     let c = rect.center();
     let (u, v) = rect.axes();
     let at = |p: Point| camera.back_project(p, z);
@@ -284,7 +284,9 @@ fn central_readings(rect: &GraspRect, depth: &DepthMap) -> (Vec<(f64, f64, f64)>
     (out, pixels)
 }
 
-fn median(v: &mut [f64]) -> f64 {
+/// The median of a non-empty list (the mean of the middle two for an even length).
+pub fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n % 2 == 1 {

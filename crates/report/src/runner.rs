@@ -52,17 +52,8 @@ impl Timing {
     }
 }
 
-/// The median of a non-empty list.
-pub fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
-}
+/// The median of a non-empty list (grasp-geom's, its one home).
+pub use grasp_geom::median;
 
 /// What evaluating a run produced.
 #[derive(Debug, Clone)]
