@@ -95,6 +95,19 @@ pub enum CameraError {
         /// Its value.
         value: f64,
     },
+    /// The lens model folds back inside the image: some pixels are where no ray is seen
+    /// (strong barrel distortion at a wide angle), so they cannot be undistorted.
+    #[error(
+        "the distortion folds back inside the image: no ray is seen at the normalised radius \
+         {corner:.3} of its farthest corner (the model reaches at most {reach:.3}); check the \
+         calibration's k1, k2, k3"
+    )]
+    LensFolds {
+        /// The farthest image corner's distorted normalised radius.
+        corner: f64,
+        /// The largest radius the radial model reaches before it turns back.
+        reach: f64,
+    },
     /// The extrinsics are not a rigid transform.
     #[error("the camera-to-base transform is not rigid: {0}")]
     NotRigid(String),
@@ -164,10 +177,43 @@ impl Camera {
                 return Err(CameraError::NotFinite { name, value });
             }
         }
+        if let Some(d) = &self.distortion {
+            self.check_lens(d)?;
+        }
         if let Some(t) = &self.extrinsics {
             check_rigid(t).map_err(CameraError::NotRigid)?;
         }
         Ok(())
+    }
+
+    /// Refuses a lens whose radial map `r ↦ r·(1 + k1 r² + k2 r⁴ + k3 r⁶)` turns back before it
+    /// reaches the image's farthest corner: past the turn, pixels have no undistorted ray, and
+    /// [`Camera::undistort`] would return a point that does not project back onto them. (A
+    /// property test's random lens of 90° with k1 = −0.1 was one, 2026-12-18.)
+    fn check_lens(&self, d: &Distortion) -> Result<(), CameraError> {
+        let i = &self.intrinsics;
+        let (w, h) = (f64::from(i.width), f64::from(i.height));
+        let corner = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+            .iter()
+            .map(|&(u, v)| ((u - 0.5 - i.cx) / i.fx).hypot((v - 0.5 - i.cy) / i.fy))
+            .fold(0.0, f64::max);
+        let radial = |r: f64| {
+            let r2 = r * r;
+            r * (1.0 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3)))
+        };
+        // Rays up to 84° off the axis (r = 10), in steps of 1e-3.
+        let mut reach = 0.0;
+        for step in 1..=10_000 {
+            let g = radial(f64::from(step) * 1e-3);
+            if g <= reach {
+                break;
+            }
+            reach = g;
+            if reach >= corner {
+                return Ok(());
+            }
+        }
+        Err(CameraError::LensFolds { corner, reach })
     }
 
     /// Refuses an image of another size than the calibration's.
@@ -334,6 +380,36 @@ mod tests {
             );
             let back = c.back_project(seen, z);
             assert!((back[0] - x * z).abs() < 1e-10 && (back[1] - y * z).abs() < 1e-10);
+        }
+    }
+
+    /// A lens that folds back inside the image is refused; the same lens on a narrower view,
+    /// whose corners it still reaches, is accepted (k1 = −0.1: the radial map peaks at
+    /// r = 1.826, radius 1.217; a 90° view's corners lie at 1.25, a 76° view's at 0.98).
+    #[test]
+    fn lenses_that_fold_back_inside_the_image_are_refused() {
+        let lens = Some(Distortion {
+            k1: -0.1,
+            k2: 0.0,
+            p1: 0.0,
+            p2: 0.0,
+            k3: 0.0,
+        });
+        let mut wide = Camera::pinhole(80.0, 80.0, 79.5, 59.5, 160, 120);
+        wide.distortion = lens;
+        let e = wide.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("folds back") && e.contains("1.250") && e.contains("1.217"),
+            "{e}"
+        );
+        let mut narrower = Camera::pinhole(102.0, 102.0, 79.5, 59.5, 160, 120);
+        narrower.distortion = lens;
+        narrower.validate().unwrap();
+        for (u, v) in [(0.0, 0.0), (160.0, 120.0)] {
+            let q = narrower
+                .project(narrower.back_project(Point::new(u, v), 1.0))
+                .unwrap();
+            assert!((q.x - u).abs() < 1e-9 && (q.y - v).abs() < 1e-9, "{q:?}");
         }
     }
 

@@ -11,14 +11,14 @@ use proptest::prelude::*;
 const W: u32 = 160;
 const H: u32 = 120;
 
-/// A camera of the test image size: focal lengths 200–600 px (horizontal fields of view
-/// 15°–44°, a depth camera's colour stream), the principal point within 10 % of the centre,
-/// and a lens of moderate distortion (|k1| ≤ 0.25) or none. Not wider: at 90° (f = 80 px)
-/// with k1 = −0.1 the fixed-point undistortion does not converge at the image corners (found
-/// by this test on CI, 2026-12-18; a known limit of `Camera::undistort`, see the issue note).
+/// A camera of the test image size: focal lengths 80–400 px (horizontal fields of view
+/// 22°–90°), the principal point within 10 % of the centre, and a lens of moderate distortion
+/// (a webcam's or a depth camera's colour lens: |k1| ≤ 0.25) or none — among those
+/// `Camera::validate` accepts: a lens whose model folds back inside the image has pixels no
+/// ray is seen at (this test drew one on CI, 2026-12-18: 90°, k1 = −0.1), and is refused.
 fn camera() -> impl Strategy<Value = Camera> {
     (
-        200.0..600.0f64,
+        80.0..400.0f64,
         0.95..1.05f64,
         -8.0..8.0f64,
         -6.0..6.0f64,
@@ -41,6 +41,9 @@ fn camera() -> impl Strategy<Value = Camera> {
             );
             c.distortion = d.map(|(k1, k2, p1, p2, k3)| Distortion { k1, k2, p1, p2, k3 });
             c
+        })
+        .prop_filter("a calibration Camera::validate accepts", |c| {
+            c.validate().is_ok()
         })
 }
 
