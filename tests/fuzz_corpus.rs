@@ -182,3 +182,20 @@ fn depth_file_corpus() {
     // The npy (both dtypes), 16-bit PNG and float TIFF seeds parse.
     assert!(parsed >= 4, "{parsed} depth images parsed");
 }
+
+#[test]
+fn label_save_corpus() {
+    let root = std::env::temp_dir().canonicalize().unwrap();
+    for (_, bytes) in corpus("label_save") {
+        if let Ok((_, labels)) = labeller::server::parse_save(&bytes) {
+            for r in labels.positives.iter().chain(&labels.negatives) {
+                let _ = labeller::store::check_rect(r, 640, 480);
+            }
+        }
+        if let Some(t) = text(&bytes)
+            && let Ok(p) = labeller::guard::request_path(&root, t)
+        {
+            assert!(p.starts_with(&root), "{t:?} -> {}", p.display());
+        }
+    }
+}

@@ -121,6 +121,41 @@ enum Command {
         #[arg(long)]
         id: Option<String>,
     },
+    /// Label grasps in a browser: serves a labelling page for the dataset's images (draw,
+    /// move, rotate, mark positive or negative, save into the dataset's label files), with a
+    /// trained model's suggestions (--checkpoint) and a predictions file's review
+    /// (--predictions). Saves are atomic, keep NAME.prev, and refuse files that changed on
+    /// disk since they were loaded. Open the printed address; Ctrl-C stops it.
+    Label {
+        /// Dataset folder (Cornell: images without cpos/cneg yet are listed unlabelled;
+        /// Jacquard). Default: the embedded data/cornell-synth — give your own to keep edits.
+        #[arg(long)]
+        dataset: Option<PathBuf>,
+        /// Dataset format: auto, cornell or jacquard.
+        #[arg(long, default_value = "auto")]
+        format: DatasetFormat,
+        /// A trained run (or .ckpt) whose best grasps are offered as suggestions.
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
+        /// Suggestions per image.
+        #[arg(long, default_value_t = 5)]
+        top: usize,
+        /// The suggestions model's device (flex, the default; others as `eval --device`).
+        #[arg(long)]
+        device: Option<String>,
+        /// A predictions file (`eval run`'s predictions.json) to review against the labels.
+        #[arg(long)]
+        predictions: Option<PathBuf>,
+        /// Address to listen on.
+        #[arg(long, default_value = "127.0.0.1:8090")]
+        listen: std::net::SocketAddr,
+        /// Listen on a non-loopback address too (anyone who reaches it can edit the labels).
+        #[arg(long)]
+        allow_remote: bool,
+        /// Largest request body, bytes.
+        #[arg(long, default_value_t = 1 << 20)]
+        max_body_bytes: usize,
+    },
     /// Write a synthetic dataset in the exact Cornell (or Jacquard) format.
     Synth {
         /// cornell (release layout, 640x480, with z.txt) or jacquard (object folders of
@@ -187,13 +222,14 @@ enum Command {
     Import {
         /// The label format: csv (image,x,y,w,h,angle_deg[,label] rows), dota (a folder of
         /// NAME.txt), cvat (CVAT for images 1.1 XML), labelme (a JSON file or a folder of
-        /// them), jacquard (a Jacquard dataset folder, given as --images).
+        /// them), jacquard (a Jacquard dataset folder, given as --images), images (no labels:
+        /// every photo of --images and its subfolders, written unlabelled for `label`).
         #[arg(long)]
         from: Source,
         /// The folder the labels' image names are relative to (jacquard: the dataset).
         #[arg(long)]
         images: PathBuf,
-        /// The label file or folder (not for jacquard).
+        /// The label file or folder (not for jacquard or images).
         #[arg(long)]
         labels: Option<PathBuf>,
         /// A folder of NAME.tiff depth images (float32 metres), one per image NAME.png.
@@ -528,6 +564,48 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
+        Command::Label {
+            dataset,
+            format,
+            checkpoint,
+            top,
+            device,
+            predictions,
+            listen,
+            allow_remote,
+            max_body_bytes,
+        } => {
+            let dir = dataset.unwrap_or_else(embedded_dataset_dir);
+            let store = labeller::LabelStore::open(&dir, format)?;
+            let suggester = checkpoint
+                .as_deref()
+                .map(|c| labeller::suggest::Suggester::open(c, top, device.as_deref()))
+                .transpose()?;
+            let review = predictions
+                .as_deref()
+                .map(labeller::review::Review::open)
+                .transpose()?;
+            let images = store.images().len();
+            let opts = labeller::LabelOptions {
+                listen,
+                allow_remote,
+                max_body_bytes,
+            };
+            labeller::serve(
+                labeller::Labeller {
+                    store,
+                    suggester,
+                    review,
+                },
+                opts,
+                |addr| {
+                    println!(
+                        "labelling {images} images of {} at http://{addr}/ (Ctrl-C stops)",
+                        dir.display()
+                    );
+                },
+            )
+        }
         Command::Pose {
             dataset,
             format,
@@ -629,7 +707,11 @@ fn run(cli: Cli) -> Result<()> {
                 depth,
                 objects,
             })?;
-            let s = cornell_data::import::write_cornell(read, &out)?;
+            let s = if from == Source::Images {
+                cornell_data::import::write_cornell_unlabelled(read, &out)?
+            } else {
+                cornell_data::import::write_cornell(read, &out)?
+            };
             for skipped in &s.skipped {
                 eprintln!("warning: left out {skipped}");
             }

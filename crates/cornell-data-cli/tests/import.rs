@@ -145,7 +145,7 @@ fn fixture(source: Source, dir: &Path) -> PathBuf {
             }
             d
         }
-        Source::Jacquard => unreachable!(),
+        Source::Jacquard | Source::Images => unreachable!(),
     }
 }
 
@@ -423,4 +423,56 @@ fn cornell_and_jacquard_round_trip() {
         same_rects(o, s);
     }
     assert_eq!(jq1_ds.samples().len(), jq0_ds.samples().len());
+}
+
+/// `--from images`: every photo of a folder and its subfolders (not a mask, not depth) into an
+/// unlabelled Cornell dataset, traced back by sources.tsv; the labelling page lists each image
+/// unlabelled, and training refuses the dataset, naming the missing label file.
+#[test]
+fn a_folder_of_photos_becomes_an_unlabelled_dataset() {
+    let t = tempfile::tempdir().unwrap();
+    let photos = t.path().join("photos");
+    write_images(&photos);
+    std::fs::create_dir_all(photos.join("shelf")).unwrap();
+    std::fs::copy(photos.join("a.png"), photos.join("shelf/cup.PNG")).unwrap();
+    std::fs::copy(photos.join("a.png"), photos.join("shelf/1_ab12_mask.png")).unwrap();
+    std::fs::write(photos.join("notes.txt"), "not an image").unwrap();
+    let out = t.path().join("ds");
+    let run = Command::new(env!("CARGO_BIN_EXE_cornell-data"))
+        .args(["import", "--from", "images", "--images"])
+        .arg(&photos)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "pcd0000r.png",
+            "pcd0001r.png",
+            "pcd0002r.png",
+            "sources.tsv"
+        ]
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("sources.tsv")).unwrap(),
+        "id\tsource\npcd0000\ta.png\npcd0001\tb.png\npcd0002\tshelf/cup.PNG\n"
+    );
+    let store = labeller::LabelStore::open(&out, cornell_data::DatasetFormat::AUTO).unwrap();
+    assert_eq!(store.images().len(), 3);
+    assert!(store.images().iter().all(|i| !i.files.labels.exists()));
+    let e = GraspDataset::open(&out, &OpenOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("pcd0000cpos.txt"), "{e}");
 }

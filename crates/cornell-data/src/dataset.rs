@@ -29,6 +29,11 @@ pub struct OpenOptions {
     pub z_file: Option<PathBuf>,
     /// The format; [`DatasetFormat::AUTO`] detects it.
     pub format: DatasetFormat,
+    /// List images whose label files are missing too, with the label paths where the format
+    /// would keep them ([`crate::format::Format::list`] only, for a labelling tool: a dataset
+    /// opened with it still refuses a missing label file when it reads the labels). Formats
+    /// that cannot name an image's label files from its image refuse such an image anyway.
+    pub unlabelled: bool,
 }
 
 impl Default for OpenOptions {
@@ -37,6 +42,7 @@ impl Default for OpenOptions {
             min_image_size: DEFAULT_MIN_IMAGE_SIZE,
             z_file: None,
             format: DatasetFormat::AUTO,
+            unlabelled: false,
         }
     }
 }

@@ -30,6 +30,7 @@ pub fn open_dataset(cfg: &TrainConfig) -> Result<GraspDataset> {
             min_image_size: cfg.data.crop,
             z_file: None,
             format: cfg.data.format,
+            unlabelled: false,
         },
     )?)
 }

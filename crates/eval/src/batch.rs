@@ -15,42 +15,17 @@ use crate::predictions::{ImagePredictions, PredictedGrasp, Predictions};
 use crate::render::{grasp_label, overlay_labelled};
 
 /// The colour-image extensions a folder is searched for.
-pub const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
+pub use cornell_data::format::IMAGE_EXTENSIONS;
 
 /// The image files `args` name: each file as given, each folder searched recursively for
-/// [`IMAGE_EXTENSIONS`] (sorted by path). Depth images (`.tiff`), label files and the files a
-/// dataset format calls auxiliary (Jacquard's object masks `N_ID_mask.png`) are not images
-/// here. A missing path is an error naming it.
+/// [`IMAGE_EXTENSIONS`] (sorted by path; `cornell_data::format::image_files_in`). Depth images
+/// (`.tiff`), label files and the files a dataset format calls auxiliary (Jacquard's object
+/// masks `N_ID_mask.png`) are not images here. A missing path is an error naming it.
 pub fn image_files(args: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
-            .with_context(|| format!("reading the folder {}", dir.display()))?
-            .map(|e| e.map(|e| e.path()))
-            .collect::<std::io::Result<_>>()
-            .with_context(|| format!("reading the folder {}", dir.display()))?;
-        entries.sort();
-        let auxiliary = |p: &Path| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(cornell_data::format::is_auxiliary_image)
-        };
-        for p in entries {
-            if p.is_dir() {
-                walk(&p, out)?;
-            } else if !auxiliary(&p)
-                && p.extension()
-                    .and_then(|e| e.to_str())
-                    .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
-            {
-                out.push(p);
-            }
-        }
-        Ok(())
-    }
     let mut files = Vec::new();
     for a in args {
         if a.is_dir() {
-            walk(a, &mut files)?;
+            files.extend(cornell_data::format::image_files_in(a)?);
         } else if a.is_file() {
             files.push(a.clone());
         } else {

@@ -436,6 +436,38 @@ impl Format for Jacquard {
         })
     }
 
+    fn read_labels_allowing_empty(&self, files: &SampleFiles) -> Result<Labels> {
+        let blank = match std::fs::read_to_string(&files.labels) {
+            Ok(text) => text.trim().is_empty(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => true,
+            Err(e) => return Err(DataError::io(&files.labels)(e)),
+        };
+        if blank {
+            Ok(Labels::default())
+        } else {
+            self.read_labels(files)
+        }
+    }
+
+    /// `N_ID_grasps.txt`; Jacquard has no negatives, so a negative is refused.
+    fn format_labels(
+        &self,
+        files: &SampleFiles,
+        labels: &Labels,
+    ) -> Result<Vec<(PathBuf, String)>> {
+        if !labels.negatives.is_empty() {
+            return Err(DataError::Input(format!(
+                "{}: Jacquard has no negative labels ({} given)",
+                files.labels.display(),
+                labels.negatives.len()
+            )));
+        }
+        Ok(vec![(
+            files.labels.clone(),
+            format_grasps_file(&labels.positives),
+        )])
+    }
+
     fn image_name(&self, file_name: &str) -> Option<String> {
         match classify_name(file_name)? {
             (scene, JacquardFile::Rgb) => Some(scene.to_string()),

@@ -53,6 +53,30 @@ pub trait Format: Send + Sync + 'static {
     /// Reads one image's labels from its files (as [`Format::list`] found them).
     fn read_labels(&self, files: &SampleFiles) -> Result<Labels>;
 
+    /// [`Format::read_labels`] for a labelling tool, where an image may not be labelled yet:
+    /// a label file that is missing or holds no rectangle reads as none. The default reads
+    /// as `read_labels` does.
+    fn read_labels_allowing_empty(&self, files: &SampleFiles) -> Result<Labels> {
+        self.read_labels(files)
+    }
+
+    /// The text of each label file that holds `labels` for the image of `files`: what a
+    /// labelling tool writes ([`SampleFiles::labels`] and, for formats with negatives,
+    /// [`SampleFiles::negative_labels`]), so that [`Format::read_labels`] reads the same
+    /// rectangles back (to the file format's precision). Labels the format cannot hold (a
+    /// negative in a format without negatives) are an error; the default writes nothing.
+    fn format_labels(
+        &self,
+        files: &SampleFiles,
+        _labels: &Labels,
+    ) -> Result<Vec<(PathBuf, String)>> {
+        Err(DataError::Input(format!(
+            "{}: {} labels cannot be written",
+            files.labels.display(),
+            self.title()
+        )))
+    }
+
     /// The name of the image a colour-image file holds, when the file name is this format's
     /// (`pcd0100r.png` → `pcd0100`); `None` for any other name.
     fn image_name(&self, file_name: &str) -> Option<String>;
@@ -297,6 +321,33 @@ pub fn nothing_found(dir: &Path, format: Option<&dyn Format>) -> DataError {
             }
         ),
     }
+}
+
+/// The colour-image extensions a folder of images is searched for.
+pub const IMAGE_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
+
+/// Every colour image below `dir` (its subfolders too), sorted by path: files of
+/// [`IMAGE_EXTENSIONS`] (any case) that no format calls auxiliary ([`is_auxiliary_image`],
+/// Jacquard's masks). Depth images (`.tiff`) and label files are not images here.
+pub fn image_files_in(dir: &Path) -> Result<Vec<PathBuf>> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+        for (name, path, is_dir) in read_dir_sorted(dir)? {
+            if is_dir {
+                walk(&path, out)?;
+            } else if !is_auxiliary_image(&name)
+                && Path::new(&name)
+                    .extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+            {
+                out.push(path);
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    walk(dir, &mut out)?;
+    Ok(out)
 }
 
 /// A folder's entries as (name, path, is a folder), sorted by name.

@@ -6,7 +6,9 @@
 //! - [`dota`]: DOTA-style text files, one per image, of `x1 y1 … x4 y4 [category [difficult]]`;
 //! - [`cvat`]: CVAT's "CVAT for images 1.1" XML (rotated `box`, 4-point `polygon`);
 //! - [`labelme`]: labelme JSON files (4-point `polygon`, axis-aligned `rectangle`);
-//! - `jacquard`: a Jacquard dataset folder, read by [`crate::format::jacquard`].
+//! - `jacquard`: a Jacquard dataset folder, read by [`crate::format::jacquard`];
+//! - `images`: no labels at all: every image of a folder (and its subfolders), written
+//!   unlabelled (no `cpos`/`cneg` files yet) for `cornell-data label` to label.
 //!
 //! Corner lists (DOTA, CVAT and labelme polygons) follow Cornell's order: the first edge
 //! `p0 → p1` is the gripper's opening, `p1 → p2` the jaw; either winding. A label names the
@@ -48,16 +50,19 @@ pub enum Source {
     Labelme,
     /// A Jacquard dataset folder.
     Jacquard,
+    /// A folder of photos without labels, to be labelled.
+    Images,
 }
 
 impl Source {
     /// Every source, in the order the docs list them.
-    pub const ALL: [Source; 5] = [
+    pub const ALL: [Source; 6] = [
         Source::Csv,
         Source::Dota,
         Source::Cvat,
         Source::Labelme,
         Source::Jacquard,
+        Source::Images,
     ];
 
     /// The `--from` name.
@@ -68,6 +73,7 @@ impl Source {
             Source::Cvat => "cvat",
             Source::Labelme => "labelme",
             Source::Jacquard => "jacquard",
+            Source::Images => "images",
         }
     }
 }
@@ -190,6 +196,7 @@ pub fn read(opts: &ImportOptions) -> Result<Vec<ImportedImage>> {
         Source::Cvat => cvat::read(labels()?, &opts.images)?,
         Source::Labelme => labelme::read(labels()?, &opts.images)?,
         Source::Jacquard => from_dataset(&opts.images, "jacquard")?,
+        Source::Images => unlabelled(&opts.images)?,
     };
     if images.is_empty() {
         return Err(DataError::Input(format!(
@@ -232,6 +239,32 @@ pub fn read(opts: &ImportOptions) -> Result<Vec<ImportedImage>> {
         }
     }
     Ok(images)
+}
+
+/// Every image of a folder and its subfolders ([`crate::format::image_files_in`]), without
+/// labels; named by their path relative to the folder (`shelf/cup-3.jpg`).
+fn unlabelled(dir: &Path) -> Result<Vec<ImportedImage>> {
+    let files = crate::format::image_files_in(dir)?;
+    Ok(files
+        .into_iter()
+        .map(|image| {
+            let name = image
+                .strip_prefix(dir)
+                .unwrap_or(&image)
+                .components()
+                .map(|c| c.as_os_str().to_string_lossy())
+                .collect::<Vec<_>>()
+                .join("/");
+            ImportedImage {
+                image,
+                name,
+                positives: Vec::new(),
+                negatives: Vec::new(),
+                object: None,
+                depth: None,
+            }
+        })
+        .collect())
 }
 
 /// The images of a dataset folder of a registered format, as imported images.
@@ -456,11 +489,26 @@ pub const MAX_IMAGES: usize = 10_000;
 /// Writes `images` to `out` (absent or an empty folder) in the flat Cornell layout; see the
 /// module docs. Images without a positive rectangle are left out and listed in the summary
 /// (Cornell needs one). Written into a staging folder beside `out`, then renamed into place.
-pub fn write_cornell(mut images: Vec<ImportedImage>, out: &Path) -> Result<ImportSummary> {
+pub fn write_cornell(images: Vec<ImportedImage>, out: &Path) -> Result<ImportSummary> {
+    write_cornell_as(images, out, false)
+}
+
+/// [`write_cornell`] of images to be labelled (`--from images`): every image is kept, and an
+/// image without any rectangle gets no label files (the labelling page lists it unlabelled;
+/// training refuses the dataset, naming the missing file, until every image is labelled).
+pub fn write_cornell_unlabelled(images: Vec<ImportedImage>, out: &Path) -> Result<ImportSummary> {
+    write_cornell_as(images, out, true)
+}
+
+fn write_cornell_as(
+    mut images: Vec<ImportedImage>,
+    out: &Path,
+    unlabelled: bool,
+) -> Result<ImportSummary> {
     let mut summary = ImportSummary::default();
     images.sort_by(|a, b| a.name.cmp(&b.name));
     images.retain(|im| {
-        let keep = !im.positives.is_empty();
+        let keep = unlabelled || !im.positives.is_empty();
         if !keep {
             summary
                 .skipped
@@ -507,6 +555,9 @@ fn write_files(images: &[ImportedImage], dir: &Path, summary: &mut ImportSummary
         let png = dir.join(format!("{id}r.png"));
         copy_as_png(&im.image, &png)?;
         for (suffix, rects) in [("cpos", &im.positives), ("cneg", &im.negatives)] {
+            if im.positives.is_empty() && im.negatives.is_empty() {
+                break; // to be labelled: no label files yet
+            }
             let path = dir.join(format!("{id}{suffix}.txt"));
             std::fs::write(&path, format_rect_file(rects)).map_err(DataError::io(&path))?;
         }

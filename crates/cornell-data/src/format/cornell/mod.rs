@@ -16,7 +16,7 @@ use super::{Format, Labels, ListedSample, Listing, nothing_found, read_dir_sorte
 use crate::error::{DataError, Result};
 use crate::synth::{SynthConfig, SynthSummary};
 use crate::{ImageId, Layout, OpenOptions, SampleFiles};
-use rect_file::read_rect_file;
+use rect_file::{format_rect_file, read_rect_file};
 use z_file::read_z_file;
 
 /// The Cornell format (`cornell`).
@@ -142,7 +142,7 @@ impl Format for Cornell {
         };
         let samples = found
             .into_iter()
-            .map(|(id, f)| listed(id, f))
+            .map(|(id, f)| listed(id, f, options.unlabelled))
             .collect::<Result<_>>()?;
         let objects_file = match &options.z_file {
             Some(p) => Some(p.clone()),
@@ -158,23 +158,29 @@ impl Format for Cornell {
     }
 
     fn read_labels(&self, files: &SampleFiles) -> Result<Labels> {
-        let pos = read_rect_file(&files.labels)?;
-        if pos.rects.is_empty() && pos.dropped_nan == 0 {
-            return Err(DataError::EmptyRectFile {
-                path: files.labels.clone(),
-            });
-        }
-        // An empty cneg is a legitimate "no negatives labelled".
-        let neg = match &files.negative_labels {
-            Some(p) => read_rect_file(p)?,
-            None => Default::default(),
-        };
-        Ok(Labels {
-            positives: pos.rects,
-            negatives: neg.rects,
-            dropped_nan_pos: pos.dropped_nan,
-            dropped_nan_neg: neg.dropped_nan,
-        })
+        read_label_files(files, false)
+    }
+
+    fn read_labels_allowing_empty(&self, files: &SampleFiles) -> Result<Labels> {
+        read_label_files(files, true)
+    }
+
+    /// `pcdNNNNcpos.txt` and `pcdNNNNcneg.txt` (an empty file for no rectangles).
+    fn format_labels(
+        &self,
+        files: &SampleFiles,
+        labels: &Labels,
+    ) -> Result<Vec<(PathBuf, String)>> {
+        let cneg = files.negative_labels.clone().ok_or_else(|| {
+            DataError::Input(format!(
+                "{}: no negative label file beside it",
+                files.labels.display()
+            ))
+        })?;
+        Ok(vec![
+            (files.labels.clone(), format_rect_file(&labels.positives)),
+            (cneg, format_rect_file(&labels.negatives)),
+        ])
     }
 
     /// `pcdNNNNr.<ext>` → `pcdNNNN` (any image extension: a re-encoded `pcd0100r.jpg` too).
@@ -207,7 +213,38 @@ impl Format for Cornell {
 
 /// One image's files, the missing ones named next to one that exists (so the message points
 /// at the folder).
-fn listed(id: ImageId, f: FoundFiles) -> Result<ListedSample> {
+/// An image's `cpos` and `cneg` files. An empty `cneg` is a legitimate "no negatives
+/// labelled"; a `cpos` without rectangles is refused, unless `allowing_empty` (a labelling
+/// tool's image not labelled yet), which also reads a missing file as one without any.
+fn read_label_files(files: &SampleFiles, allowing_empty: bool) -> Result<Labels> {
+    let read = |p: &Path| {
+        if allowing_empty && !p.exists() {
+            Ok(Default::default())
+        } else {
+            read_rect_file(p)
+        }
+    };
+    let pos = read(&files.labels)?;
+    if !allowing_empty && pos.rects.is_empty() && pos.dropped_nan == 0 {
+        return Err(DataError::EmptyRectFile {
+            path: files.labels.clone(),
+        });
+    }
+    let neg = match &files.negative_labels {
+        Some(p) => read(p)?,
+        None => Default::default(),
+    };
+    Ok(Labels {
+        positives: pos.rects,
+        negatives: neg.rects,
+        dropped_nan_pos: pos.dropped_nan,
+        dropped_nan_neg: neg.dropped_nan,
+    })
+}
+
+/// One image's files; with `unlabelled`, missing label files are named where they belong
+/// (beside the image) instead of refused.
+fn listed(id: ImageId, f: FoundFiles, unlabelled: bool) -> Result<ListedSample> {
     let anchor = f
         .cpos
         .clone()
@@ -220,14 +257,17 @@ fn listed(id: ImageId, f: FoundFiles) -> Result<ListedSample> {
         labels: anchor.clone(),
         expected: sibling(RGB_SUFFIX),
     })?;
-    let cpos = f.cpos.ok_or_else(|| DataError::MissingLabels {
-        image: image.clone(),
-        expected: sibling(CPOS_SUFFIX),
-    })?;
-    let cneg = f.cneg.ok_or_else(|| DataError::MissingLabels {
-        image: image.clone(),
-        expected: sibling(CNEG_SUFFIX),
-    })?;
+    let beside_image = |suffix: &str| image.with_file_name(format!("{id}{suffix}"));
+    let label_file = |found: Option<PathBuf>, suffix: &str| match found {
+        Some(p) => Ok(p),
+        None if unlabelled => Ok(beside_image(suffix)),
+        None => Err(DataError::MissingLabels {
+            image: image.clone(),
+            expected: sibling(suffix),
+        }),
+    };
+    let cpos = label_file(f.cpos, CPOS_SUFFIX)?;
+    let cneg = label_file(f.cneg, CNEG_SUFFIX)?;
     Ok(ListedSample {
         id,
         name: id.to_string(),
