@@ -127,8 +127,8 @@ enum Command {
     /// (--predictions). Saves are atomic, keep NAME.prev, and refuse files that changed on
     /// disk since they were loaded. Open the printed address; Ctrl-C stops it.
     Label {
-        /// Dataset folder (Cornell: images without cpos/cneg yet are listed unlabelled;
-        /// Jacquard). Default: the embedded data/cornell-synth — give your own to keep edits.
+        /// Dataset folder (Cornell or Jacquard; images without label files yet are listed
+        /// unlabelled). Default: the embedded data/cornell-synth — give your own to keep edits.
         #[arg(long)]
         dataset: Option<PathBuf>,
         /// Dataset format: auto, cornell or jacquard.

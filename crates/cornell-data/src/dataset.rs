@@ -31,8 +31,9 @@ pub struct OpenOptions {
     pub format: DatasetFormat,
     /// List images whose label files are missing too, with the label paths where the format
     /// would keep them ([`crate::format::Format::list`] only, for a labelling tool: a dataset
-    /// opened with it still refuses a missing label file when it reads the labels). Formats
-    /// that cannot name an image's label files from its image refuse such an image anyway.
+    /// opened with it still refuses a missing label file when it reads the labels). Cornell
+    /// and Jacquard name them beside the image; a format that cannot may refuse such an image
+    /// anyway.
     pub unlabelled: bool,
 }
 

@@ -488,6 +488,36 @@ fn jacquard_datasets_are_labelled_in_their_own_files() {
     let ds = GraspDataset::open(&data, &OpenOptions::default()).unwrap();
     let sample = ds.get(ds.find(&name).unwrap()).unwrap();
     assert_eq!(sample.positives.len(), 1);
+    // A scene without its grasp file yet is listed unlabelled; its first save writes it.
+    let second = sample.files.labels.clone();
+    let other = ds
+        .samples()
+        .iter()
+        .find(|s| s.name != name)
+        .unwrap()
+        .clone();
+    std::fs::remove_file(&other.files.labels).unwrap();
+    let s = start_plain(&data);
+    let (_, listed) = get(&a, &s.url("/api/dataset"));
+    let entry = listed["images"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|i| i["name"] == other.name.as_str())
+        .unwrap()
+        .clone();
+    assert_eq!(entry["labelled"], false);
+    let (_, loaded) = get(&a, &s.url(&format!("/api/labels/{}", other.name)));
+    assert_eq!(loaded["grasps"], json!([]));
+    let first = json!({"version": loaded["version"], "grasps": [{"x": 50.0, "y": 60.0, "w": 30.0, "h": 10.0, "angle_deg": -20.0, "positive": true}]});
+    let (st, e) = put_json(
+        &a,
+        &s.url(&format!("/api/labels/{}", other.name)),
+        &first.to_string(),
+    );
+    assert_eq!(st, 200, "{e}");
+    assert!(other.files.labels.is_file() && second.is_file());
+    GraspDataset::open(&data, &OpenOptions::default()).unwrap();
     assert!(sample.positives[0].approx_eq(
         &GraspRect::from_degrees(100.0, 100.0, 30.0, 10.0, 20.0).unwrap(),
         2e-3

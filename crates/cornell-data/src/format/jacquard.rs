@@ -334,7 +334,7 @@ impl Format for Jacquard {
 
     /// Images are numbered in folder order, then by scene number; the object of an image is
     /// its folder.
-    fn list(&self, dir: &Path, _options: &OpenOptions) -> Result<Listing> {
+    fn list(&self, dir: &Path, options: &OpenOptions) -> Result<Listing> {
         let JacquardFolders {
             objects: folders,
             parts,
@@ -394,10 +394,17 @@ impl Format for Jacquard {
                     labels: f.grasps.clone().or(f.depth.clone()).expect("one file"),
                     expected: here.clone(),
                 })?;
-                let labels = f.grasps.ok_or_else(|| DataError::MissingLabels {
-                    image: image.clone(),
-                    expected: folder.join(format!("{scene}{GRASPS_SUFFIX}")),
-                })?;
+                let expected = folder.join(format!("{scene}{GRASPS_SUFFIX}"));
+                let labels = match f.grasps {
+                    Some(p) => p,
+                    None if options.unlabelled => expected,
+                    None => {
+                        return Err(DataError::MissingLabels {
+                            image: image.clone(),
+                            expected,
+                        });
+                    }
+                };
                 samples.push(ListedSample {
                     id,
                     name: scene,
