@@ -76,7 +76,8 @@ impl Review {
         let mut images = Vec::with_capacity(store.images().len());
         for image in store.images() {
             let labels = store.load(&image.name)?.labels;
-            let grasps: Vec<Suggestion> = match self.predictions.get(&image.name) {
+            let predicted = self.predictions.get(&image.name);
+            let grasps: Vec<Suggestion> = match predicted {
                 Some(g) => Predictions::ranked(g)
                     .into_iter()
                     .take(k)
@@ -88,7 +89,7 @@ impl Review {
                     .collect(),
                 None => Vec::new(),
             };
-            let missing = if !self.predictions.contains_key(&image.name) {
+            let missing = if predicted.is_none() {
                 Some("no predictions".to_string())
             } else if grasps.is_empty() {
                 Some("no grasps".to_string())

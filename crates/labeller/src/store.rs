@@ -136,7 +136,7 @@ impl LabelStore {
             }
             let (width, height) = image::image_dimensions(&files.image)
                 .with_context(|| format!("reading the size of {}", files.image.display()))?;
-            let file = relative(&root, &files.image);
+            let file = format::relative_name(&root, &files.image);
             images.push(StoredImage {
                 name: s.name,
                 file,
@@ -268,15 +268,6 @@ pub fn previous_path(path: &Path) -> PathBuf {
     let mut name = path.file_name().unwrap_or_default().to_os_string();
     name.push(".prev");
     path.with_file_name(name)
-}
-
-/// `path` relative to `root`, `/`-separated.
-fn relative(root: &Path, path: &Path) -> String {
-    let rel = path.strip_prefix(root).unwrap_or(path);
-    rel.components()
-        .map(|c| c.as_os_str().to_string_lossy())
-        .collect::<Vec<_>>()
-        .join("/")
 }
 
 /// The version of a set of label files: per file its length and CRC-32, `-` when absent.

@@ -444,16 +444,18 @@ impl Format for Jacquard {
     }
 
     fn read_labels_allowing_empty(&self, files: &SampleFiles) -> Result<Labels> {
-        let blank = match std::fs::read_to_string(&files.labels) {
-            Ok(text) => text.trim().is_empty(),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => true,
+        let text = match std::fs::read_to_string(&files.labels) {
+            Ok(text) => text,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
             Err(e) => return Err(DataError::io(&files.labels)(e)),
         };
-        if blank {
-            Ok(Labels::default())
-        } else {
-            self.read_labels(files)
+        if text.trim().is_empty() {
+            return Ok(Labels::default());
         }
+        Ok(Labels {
+            positives: parse_grasps_file(&text, &files.labels)?,
+            ..Labels::default()
+        })
     }
 
     /// `N_ID_grasps.txt`; Jacquard has no negatives, so a negative is refused.

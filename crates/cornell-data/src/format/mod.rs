@@ -350,6 +350,17 @@ pub fn image_files_in(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// `path` relative to `root`, `/`-separated whatever the platform (`shelf/cup-3.jpg`); `path`
+/// itself when it is not below `root`.
+pub fn relative_name(root: &Path, path: &Path) -> String {
+    path.strip_prefix(root)
+        .unwrap_or(path)
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
 /// A folder's entries as (name, path, is a folder), sorted by name.
 pub fn read_dir_sorted(dir: &Path) -> Result<Vec<(String, PathBuf, bool)>> {
     let mut out = Vec::new();

@@ -248,13 +248,7 @@ fn unlabelled(dir: &Path) -> Result<Vec<ImportedImage>> {
     Ok(files
         .into_iter()
         .map(|image| {
-            let name = image
-                .strip_prefix(dir)
-                .unwrap_or(&image)
-                .components()
-                .map(|c| c.as_os_str().to_string_lossy())
-                .collect::<Vec<_>>()
-                .join("/");
+            let name = crate::format::relative_name(dir, &image);
             ImportedImage {
                 image,
                 name,
@@ -554,12 +548,13 @@ fn write_files(images: &[ImportedImage], dir: &Path, summary: &mut ImportSummary
         let id = ImageId(i as u32);
         let png = dir.join(format!("{id}r.png"));
         copy_as_png(&im.image, &png)?;
+        // An image to be labelled (no rectangle at all) gets no label files yet.
+        let labelled = !(im.positives.is_empty() && im.negatives.is_empty());
         for (suffix, rects) in [("cpos", &im.positives), ("cneg", &im.negatives)] {
-            if im.positives.is_empty() && im.negatives.is_empty() {
-                break; // to be labelled: no label files yet
+            if labelled {
+                let path = dir.join(format!("{id}{suffix}.txt"));
+                std::fs::write(&path, format_rect_file(rects)).map_err(DataError::io(&path))?;
             }
-            let path = dir.join(format!("{id}{suffix}.txt"));
-            std::fs::write(&path, format_rect_file(rects)).map_err(DataError::io(&path))?;
         }
         if let Some(depth) = &im.depth {
             let path = dir.join(format!("{id}d.tiff"));

@@ -211,8 +211,6 @@ impl Format for Cornell {
     }
 }
 
-/// One image's files, the missing ones named next to one that exists (so the message points
-/// at the folder).
 /// An image's `cpos` and `cneg` files. An empty `cneg` is a legitimate "no negatives
 /// labelled"; a `cpos` without rectangles is refused, unless `allowing_empty` (a labelling
 /// tool's image not labelled yet), which also reads a missing file as one without any.
@@ -242,8 +240,9 @@ fn read_label_files(files: &SampleFiles, allowing_empty: bool) -> Result<Labels>
     })
 }
 
-/// One image's files; with `unlabelled`, missing label files are named where they belong
-/// (beside the image) instead of refused.
+/// One image's files, the missing ones named next to one that exists (so the message points
+/// at the folder); with `unlabelled`, missing label files are named beside the image instead
+/// of refused.
 fn listed(id: ImageId, f: FoundFiles, unlabelled: bool) -> Result<ListedSample> {
     let anchor = f
         .cpos
@@ -257,6 +256,7 @@ fn listed(id: ImageId, f: FoundFiles, unlabelled: bool) -> Result<ListedSample> 
         labels: anchor.clone(),
         expected: sibling(RGB_SUFFIX),
     })?;
+    // A file to be written goes beside the image (another label file may sit elsewhere).
     let beside_image = |suffix: &str| image.with_file_name(format!("{id}{suffix}"));
     let label_file = |found: Option<PathBuf>, suffix: &str| match found {
         Some(p) => Ok(p),
