@@ -6,6 +6,11 @@
 //! of RUNS timed runs (default 7, after 2 warm-up runs) of the forward pass alone (conv2d and
 //! the op) and of forward + backward (gradients of input and weight; all three), and the
 //! ratios to conv2d.
+//!
+//! The op takes each shape's own kernel: Winograd F(4x4, 3x3) for the 3x3 stride-1 layers
+//! (forward and input gradient), the shifted-tap products otherwise, the im2col columns of
+//! `conv/narrow.rs` for the stem. `R2GRASP_WINOGRAD=off` (or `f2`) runs the same binary with
+//! the tap products (or F(2x2, 3x3)) instead, for an A/B.
 
 mod common;
 

@@ -11,6 +11,7 @@
 //!   taps, its own backward pass), the separable matrix products elsewhere;
 //! - [`scale_add`]: `a·y + b·x (+ c·z)` in one pass in `y`'s buffer on flex (the
 //!   element-wise steps of train's SGD update), Burn's arithmetic elsewhere;
+//! - [`profile`]: seconds per kernel, shape and pass, opt-in, for the benches' tables;
 //! - [`backend`]: devices by name (`--device cuda:1`, `wgpu:cpu`…), opened with clear errors
 //!   ([`cuda_driver`] asks the NVIDIA driver first).
 //!
@@ -28,6 +29,7 @@ pub mod cuda_driver;
 mod extension;
 mod gemm;
 mod max_pool;
+pub mod profile;
 mod relu;
 pub mod roi_align;
 mod sgd;

@@ -5,7 +5,7 @@
 //! ```text
 //! cargo bench -p train --bench side_by_side -- --task infer|train [--batch N]
 //!     [--threads T] [--warmup W] [--reps R] [--size 512] [--data DIR] [--seed S]
-//!     [--device NAME] [--json]
+//!     [--device NAME] [--profile] [--json]
 //! ```
 //!
 //! - `infer`: `R2cnnConfig::new().init(&device)` (ResNet-50 C4, the paper's defaults) on
@@ -33,6 +33,11 @@
 //! Every clock stops after `Device::sync` (GPU backends queue work asynchronously; on the
 //! CPU backends it returns at once), and the first (warm-up) repetition, which on a GPU
 //! compiles the kernels, is reported apart as `first_s`.
+//!
+//! `--profile` records the kernels' time in the last repetition (`r2cnn_ops::profile`: each
+//! convolution and RoIAlign call by layer kind and pass — forward, backward-data,
+//! backward-weights) and prints it as a markdown table before the result line, which gains
+//! a `profile` field.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -55,7 +60,7 @@ use train::sgd::SgdSettings;
 
 const USAGE: &str = "usage: side_by_side --task infer|train [--batch N] [--threads T] \
 [--warmup W] [--reps R] [--size PX] [--data DIR] [--seed S] [--sgd ours|burn] \
-[--device NAME] [--json]\n       \
+[--device NAME] [--profile] [--json]\n       \
 side_by_side --save-weights FILE [--seed S]";
 
 #[derive(Debug)]
@@ -72,6 +77,7 @@ struct Args {
     save_weights: Option<PathBuf>,
     burn_sgd: bool,
     device: DeviceSpec,
+    profile: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -88,6 +94,7 @@ fn parse_args() -> Result<Args, String> {
         save_weights: None,
         burn_sgd: false,
         device: DeviceSpec::FLEX,
+        profile: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -106,6 +113,7 @@ fn parse_args() -> Result<Args, String> {
             "--seed" => a.seed = num(&flag, value()?)?,
             "--data" => a.data = Some(PathBuf::from(value()?)),
             "--json" => a.json = true,
+            "--profile" => a.profile = true,
             "--sgd" => {
                 a.burn_sgd = match value()?.as_str() {
                     "ours" => false,
@@ -279,16 +287,25 @@ pub fn main() {
     let mut first_s = f64::NAN;
     let mut times = Vec::with_capacity(args.reps);
     let mut extra = serde_json::Map::new();
+    // The last repetition's kernel times (`--profile`) and its wall time.
+    let mut profile = None;
     if args.task == "infer" {
         let model = init_model(&plain, args.seed);
         let x = images_to_tensor(&images, &plain);
         sync(&plain);
         let mut dets = Vec::new();
         for k in 0..args.warmup + args.reps {
+            let profiled = args.profile && k + 1 == args.warmup + args.reps;
+            if profiled {
+                r2cnn_ops::profile::start();
+            }
             let t = Instant::now();
             dets = black_box(model.forward_infer(x.clone()));
             sync(&plain);
             let dt = t.elapsed().as_secs_f64();
+            if profiled {
+                profile = Some((r2cnn_ops::profile::stop(), dt));
+            }
             if k == 0 {
                 first_s = dt;
             }
@@ -357,6 +374,10 @@ pub fn main() {
                     reset_peak_rss();
                 }
             };
+            let profiled = args.profile && k + 1 == args.warmup + args.reps;
+            if profiled {
+                r2cnn_ops::profile::start();
+            }
             let t = Instant::now();
             let mut rng = SplitMix64::new(args.seed.wrapping_add(k as u64));
             let losses = model.forward_train(x.clone(), &targets, &mut rng);
@@ -370,6 +391,9 @@ pub fn main() {
             stage_peak(1);
             model = optim.step(0.001, model, grads);
             sync(&device);
+            if profiled {
+                profile = Some((r2cnn_ops::profile::stop(), t.elapsed().as_secs_f64()));
+            }
             stage_peak(2);
             if k == 0 {
                 first_s = t.elapsed().as_secs_f64();
@@ -444,6 +468,16 @@ pub fn main() {
     if let Value::Object(m) = &mut rec {
         m.extend(extra);
     }
+    if let Some((totals, whole_s)) = &profile {
+        let (table, value) = profile_table(totals, args.size as usize, *whole_s);
+        println!(
+            "burn {} batch {}, {} threads: kernel times of the last repetition ({:.3} s)\n\n{table}",
+            args.task, args.batch, args.threads, whole_s
+        );
+        if let Value::Object(m) = &mut rec {
+            m.insert("profile".into(), value);
+        }
+    }
     if args.json {
         println!("{rec}");
     } else {
@@ -461,4 +495,93 @@ pub fn main() {
             r2cnn_ops::backend::features()
         );
     }
+}
+
+/// The layer kind a profiled kernel call belongs to, from its shape at input side `size`:
+/// the stage by the output's stride (stem /2, layer1 /4, layer2 /8, layer3 and the RPN /16),
+/// the kernel size, `/2` for the strided ones.
+fn layer_kind(key: &r2cnn_ops::profile::Key, size: usize) -> String {
+    let [_, c, h, _] = key.input;
+    match key.op {
+        "conv" => {
+            let [o, kh, kw, stride] = key.shape;
+            let out_h = h.div_ceil(stride.max(1)).max(1);
+            let step = (size as f64 / out_h as f64).round() as usize;
+            let strided = if stride > 1 { " /2" } else { "" };
+            let stage = match (step, kh, c, o) {
+                (_, 7, ..) => "stem".to_string(),
+                (16, 3, 1024, _) => "RPN".to_string(),
+                (16, 1, 1024, o) if o < 64 => "RPN heads".to_string(),
+                (4, ..) => "layer1".to_string(),
+                (8, ..) => "layer2".to_string(),
+                (16, ..) => "layer3".to_string(),
+                (s, ..) => format!("stride {s}"),
+            };
+            format!("{stage} {kh}x{kw}{strided}")
+        }
+        "roi_align" => "RoIAlign".to_string(),
+        op => op.to_string(),
+    }
+}
+
+/// The profile of one more repetition as markdown rows (layer kind, then seconds per pass
+/// and calls) and as JSON.
+fn profile_table(
+    totals: &std::collections::BTreeMap<r2cnn_ops::profile::Key, r2cnn_ops::profile::Total>,
+    size: usize,
+    whole_s: f64,
+) -> (String, Value) {
+    use r2cnn_ops::profile::Pass;
+    let passes = [Pass::Forward, Pass::BackwardData, Pass::BackwardWeights];
+    // kind -> (seconds per pass, calls, kernels)
+    let mut rows: std::collections::BTreeMap<String, ([f64; 3], u64, Vec<&str>)> =
+        Default::default();
+    for (key, total) in totals {
+        let row = rows.entry(layer_kind(key, size)).or_default();
+        let p = passes.iter().position(|p| *p == key.pass).unwrap_or(0);
+        row.0[p] += total.seconds;
+        if key.pass == Pass::Forward {
+            row.1 += total.calls;
+        }
+        if !row.2.contains(&key.kernel) {
+            row.2.push(key.kernel);
+        }
+    }
+    let order = |kind: &str| -> usize {
+        ["stem", "layer1", "layer2", "layer3", "RPN", "RoIAlign"]
+            .iter()
+            .position(|p| kind.starts_with(p))
+            .unwrap_or(9)
+    };
+    let mut kinds: Vec<_> = rows.into_iter().collect();
+    kinds.sort_by_key(|(kind, _)| (order(kind), kind.clone()));
+    let mut md = String::from(
+        "| layer kind | kernels | calls | forward s | backward-data s | backward-weights s | share |\n|---|---|---|---|---|---|---|\n",
+    );
+    let mut json_rows = Vec::new();
+    let mut profiled = 0.0;
+    for (kind, (s, calls, kernels)) in &kinds {
+        let sum: f64 = s.iter().sum();
+        profiled += sum;
+        md += &format!(
+            "| {kind} | {} | {calls} | {:.4} | {:.4} | {:.4} | {:.1} % |\n",
+            kernels.join(", "),
+            s[0],
+            s[1],
+            s[2],
+            100.0 * sum / whole_s
+        );
+        json_rows.push(json!({"kind": kind, "kernels": kernels, "calls": calls,
+            "forward_s": r(s[0], 5), "backward_data_s": r(s[1], 5),
+            "backward_weights_s": r(s[2], 5)}));
+    }
+    let rest = (whole_s - profiled).max(0.0);
+    md += &format!(
+        "| everything else (fc head, element-wise, losses, proposals, NMS, optimiser) | | | | | | {:.1} % ({rest:.4} s) |\n",
+        100.0 * rest / whole_s
+    );
+    (
+        md,
+        json!({"whole_s": r(whole_s, 5), "rest_s": r(rest, 5), "rows": json_rows}),
+    )
 }

@@ -1,6 +1,7 @@
 //! The convolution op on flex (f32), forward and backward as shifted-tap matrix products
-//! over the input's phase planes ([`super::taps`]: no im2col columns), the stem's
-//! 3-channel input through Burn's `conv2d` forward. Backward, image by image: weight gradient
+//! over the input's phase planes ([`super::taps`]: no im2col columns); the 3x3 stride-1
+//! forward pass and input gradient by Winograd ([`super::winograd`]), the stem's 3-channel
+//! input over im2col columns ([`super::narrow`]). Backward, image by image: weight gradient
 //! `Σ_n dY_n · X_n[:, shifted]ᵀ` per tap into the weight's own layout, input gradient
 //! `W_tapᵀ · dY_n` added into the shifted planes; bias gradient a sum. The backward pass
 //! keeps only the input and the weight.
@@ -18,19 +19,20 @@ use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::autodiff::{Autodiff, NodeId};
-use burn::backend::ops::{ActivationOps, FloatTensorOps, ModuleOps};
+use burn::backend::ops::FloatTensorOps;
 use burn::backend::tensor::FloatTensor;
 use burn::tensor::ops::ConvOptions;
 
 use super::Then;
 use super::geometry::Geometry;
-use crate::{contiguous, dims4, f32s, from_vec};
+use crate::{contiguous, dims4, f32s, from_vec, profile};
 
 type FlexTensor = FloatTensor<Flex>;
 
 /// `conv2d(x, weight, options)·scale + bias` (per output channel; no scale: 1) on flex, then
-/// `then`: the shifted-tap products of [`super::taps`] from [`TAP_PRODUCTS_FROM_CHANNELS`]
-/// input channels, Burn's `conv2d` below.
+/// `then`: below [`TAP_PRODUCTS_FROM_CHANNELS`] input channels one product over im2col
+/// columns per tile ([`super::narrow`]), 3x3 stride-1 convolutions by Winograd
+/// ([`super::winograd`]), the others by the shifted-tap products of [`super::taps`].
 pub(crate) fn forward(
     x: FlexTensor,
     weight: FlexTensor,
@@ -42,18 +44,13 @@ pub(crate) fn forward(
     let (xd, wd) = (dims4(&x), dims4(&weight));
     let g = Geometry::new(xd, wd, options);
     let (n, o) = (xd[0], wd[0]);
-    if g.c < TAP_PRODUCTS_FROM_CHANNELS {
-        let weight = match scale {
-            Some(s) => Flex::float_mul(weight, Flex::float_reshape(s, [o, 1, 1, 1].into())),
-            None => weight,
-        };
-        let y = Flex::conv2d(x, weight, Some(bias), options.clone());
-        return match then {
-            Then::Nothing => y,
-            Then::Relu => Flex::relu(y),
-            Then::AddRelu(r) => Flex::relu(Flex::float_add(y, r)),
-        };
-    }
+    let key = |kernel| profile::Key {
+        op: "conv",
+        kernel,
+        input: xd,
+        shape: [o, g.kh, g.kw, g.stride[0]],
+        pass: profile::Pass::Forward,
+    };
     let (x, weight, bias) = (contiguous(x), contiguous(weight), contiguous(bias));
     let scale = scale.map(contiguous);
     let ones;
@@ -66,13 +63,27 @@ pub(crate) fn forward(
     };
     let then = then.map(contiguous);
     let (x, w, b) = (f32s(&x), f32s(&weight), f32s(&bias));
-    let y = super::taps::forward(x, n, w, scale, b, &g, then.as_ref().map(f32s));
+    let then = then.as_ref().map(f32s);
+    let y = match super::winograd::choose(&g, o) {
+        _ if g.c < TAP_PRODUCTS_FROM_CHANNELS => profile::timed(
+            || key("columns"),
+            || super::narrow::forward(x, n, w, scale, b, &g, then),
+        ),
+        Some(variant) => profile::timed(
+            || key(variant.name()),
+            || super::winograd::forward(variant, x, n, w, scale, b, &g, then),
+        ),
+        None => profile::timed(
+            || key("taps"),
+            || super::taps::forward(x, n, w, scale, b, &g, then),
+        ),
+    };
     from_vec(y, vec![n, o, g.ho, g.wo])
 }
 
 /// Input channels from which the forward pass goes through shifted-tap products: each
 /// product's inner dimension is `C`, too short below this for the product kernels (the stem,
-/// 3 channels, stays with Burn's `conv2d`).
+/// 3 channels, goes through [`super::narrow`]'s columns).
 const TAP_PRODUCTS_FROM_CHANNELS: usize = 16;
 
 #[derive(Debug)]
@@ -100,15 +111,38 @@ impl Backward<Flex, 3> for TapConvBackward {
             let s = Flex::float_sum_dim(Flex::float_reshape(s, [o, g.ho * g.wo].into()), 1);
             grads.register::<Flex>(node.id, Flex::float_reshape(s, [o].into()));
         }
-        let (dx, dw) = super::taps::backward(
-            f32s(&x),
-            n,
-            f32s(&weight),
-            f32s(&grad),
-            &g,
-            node_x.is_some(),
-            node_weight.is_some(),
-        );
+        let key = |kernel, pass| profile::Key {
+            op: "conv",
+            kernel,
+            input: xd,
+            shape: [o, g.kh, g.kw, g.stride[0]],
+            pass,
+        };
+        let (x, weight, grad) = (f32s(&x), f32s(&weight), f32s(&grad));
+        // The weight gradient by the tap products; the input gradient of a 3x3 stride-1
+        // convolution by Winograd (a convolution again), the others' by the tap products.
+        let dw = node_weight.as_ref().and_then(|_| {
+            profile::timed(
+                || key("taps", profile::Pass::BackwardWeights),
+                || super::taps::backward(x, n, weight, grad, &g, false, true).1,
+            )
+        });
+        let dx = node_x
+            .as_ref()
+            .and_then(|_| match super::winograd::choose(&g, o) {
+                Some(variant) => profile::timed(
+                    || key(variant.name(), profile::Pass::BackwardData),
+                    || {
+                        Some(super::winograd::input_gradient(
+                            variant, grad, n, weight, &g,
+                        ))
+                    },
+                ),
+                None => profile::timed(
+                    || key("taps", profile::Pass::BackwardData),
+                    || super::taps::backward(x, n, weight, grad, &g, true, false).0,
+                ),
+            });
         if let (Some(node), Some(dw)) = (node_weight, dw) {
             grads.register::<Flex>(node.id, from_vec(dw, wd.to_vec()));
         }

@@ -6,6 +6,10 @@
 //!   (a frozen batch norm's), the bias and what follows ([`Then`]) in the convolution's own
 //!   output pass outside autodiff graphs;
 //! - [`taps`]: its kernel, an implicit GEMM over the input's stride phase planes;
+//! - [`narrow`]: convolutions of few input channels (the stem) as one product over im2col
+//!   columns per tile of output rows;
+//! - [`winograd`]: F(4x4, 3x3) for the 3x3 stride-1 convolutions, forward and input
+//!   gradient (4x fewer multiplications than the taps), chosen by [`winograd::choose`];
 //! - [`columns`]: the generic path of other backends, one matrix product over im2col columns;
 //! - Burn's own `conv2d` for what neither covers (groups, dilation, asymmetric padding) and
 //!   for narrow layers of other backends.
@@ -13,7 +17,9 @@
 mod columns;
 pub(crate) mod flex;
 mod geometry;
+mod narrow;
 mod taps;
+mod winograd;
 
 pub use columns::conv2d_columns;
 

@@ -172,6 +172,25 @@ fn scatter_block(
 
 /// `features [1, C, H, W]` → `[R, C, out_h, out_w]`.
 pub(crate) fn forward(features: FlexTensor, taps: &RoiTaps) -> FlexTensor {
+    let input = dims4(&features);
+    crate::profile::timed(
+        || key(input, taps, crate::profile::Pass::Forward),
+        || pool(features, taps),
+    )
+}
+
+/// The profile's key of one call.
+fn key(input: [usize; 4], taps: &RoiTaps, pass: crate::profile::Pass) -> crate::profile::Key {
+    crate::profile::Key {
+        op: "roi_align",
+        kernel: "loops",
+        input,
+        shape: [taps.boxes(), taps.out_h, taps.out_w, 0],
+        pass,
+    }
+}
+
+fn pool(features: FlexTensor, taps: &RoiTaps) -> FlexTensor {
     let [n, c, h, w] = dims4(&features);
     assert_eq!(n, 1, "roi_align takes one image's features");
     let features = contiguous(features);
@@ -189,7 +208,14 @@ pub(crate) fn forward(features: FlexTensor, taps: &RoiTaps) -> FlexTensor {
 /// The gradient of the features `[1, C, H, W]` from the output gradient `[R, C, out_h,
 /// out_w]`: each channel block scatters into its own part of the map (no two threads write
 /// the same cell).
-fn backward(grad: FlexTensor, taps: &RoiTaps, [_, c, h, w]: [usize; 4]) -> FlexTensor {
+fn backward(grad: FlexTensor, taps: &RoiTaps, input: [usize; 4]) -> FlexTensor {
+    crate::profile::timed(
+        || key(input, taps, crate::profile::Pass::BackwardData),
+        || scatter(grad, taps, input),
+    )
+}
+
+fn scatter(grad: FlexTensor, taps: &RoiTaps, [_, c, h, w]: [usize; 4]) -> FlexTensor {
     let grad = contiguous(grad);
     let g = f32s(&grad);
     let hw = h * w;
