@@ -423,8 +423,8 @@ fn forward_with<T: Tile>(
         for image in 0..n {
             for (bi, b0) in (0..cn).step_by(o_block).enumerate() {
                 if image == 0 {
-                    for oc in c0 + b0..c0 + (b0 + o_block).min(cn) {
-                        block_of[oc] = (ci, bi);
+                    for slot in &mut block_of[c0 + b0..c0 + (b0 + o_block).min(cn)] {
+                        *slot = (ci, bi);
                     }
                 }
                 for k in 0..row_blocks {
@@ -623,9 +623,9 @@ fn transform_weights<T: Tile>(kernels: Kernels, start: usize, count: usize, c: u
                 let lanes = LANES.min(c - c0);
                 let mut k = [[Lane::ZERO; 3]; 3];
                 for l in 0..lanes {
-                    for i in 0..3 {
-                        for j in 0..3 {
-                            k[i][j].0[l] = kernels.tap(out, c0 + l, c, i * 3 + j);
+                    for (i, taps) in k.iter_mut().enumerate() {
+                        for (j, tap) in taps.iter_mut().enumerate() {
+                            tap.0[l] = kernels.tap(out, c0 + l, c, i * 3 + j);
                         }
                     }
                 }
