@@ -1,7 +1,8 @@
 //! The convolution op on flex (f32), forward and backward as shifted-tap matrix products
 //! over the input's phase planes ([`super::taps`]: no im2col columns); the 3x3 stride-1
-//! forward pass and input gradient by Winograd ([`super::winograd`]), the stem's 3-channel
-//! input over im2col columns ([`super::narrow`]). Backward, image by image: weight gradient
+//! convolutions' forward pass, input gradient and weight gradient by Winograd
+//! ([`super::winograd`]), the stem's 3-channel input over im2col columns ([`super::narrow`]).
+//! The tap products' backward, image by image: weight gradient
 //! `Σ_n dY_n · X_n[:, shifted]ᵀ` per tap into the weight's own layout, input gradient
 //! `W_tapᵀ · dY_n` added into the shifted planes; bias gradient a sum. The backward pass
 //! keeps only the input and the weight.
@@ -119,13 +120,19 @@ impl Backward<Flex, 3> for TapConvBackward {
             pass,
         };
         let (x, weight, grad) = (f32s(&x), f32s(&weight), f32s(&grad));
-        // The weight gradient by the tap products; the input gradient of a 3x3 stride-1
-        // convolution by Winograd (a convolution again), the others' by the tap products.
+        // A 3x3 stride-1 convolution's gradients by Winograd (the input gradient is a
+        // convolution again), the others' by the tap products.
         let dw = node_weight.as_ref().and_then(|_| {
-            profile::timed(
-                || key("taps", profile::Pass::BackwardWeights),
-                || super::taps::backward(x, n, weight, grad, &g, false, true).1,
-            )
+            match super::winograd::choose_weight_gradient(&g, o) {
+                Some(variant) => profile::timed(
+                    || key(variant.name(), profile::Pass::BackwardWeights),
+                    || Some(super::winograd::weight_gradient(variant, x, n, grad, o, &g)),
+                ),
+                None => profile::timed(
+                    || key("taps", profile::Pass::BackwardWeights),
+                    || super::taps::backward(x, n, weight, grad, &g, false, true).1,
+                ),
+            }
         });
         let dx = node_x
             .as_ref()

@@ -100,6 +100,12 @@ trait Tile {
     fn weight(g: [Lane; 3]) -> [Lane; 6];
     /// `Aᵀ m` for a column `m` of `A` values (`M` results).
     fn output(m: [Lane; 6]) -> [Lane; 6];
+    /// `A d` for a column `d` of `M` values (`A` results): the adjoint of [`Tile::output`],
+    /// how the weight gradient carries an output gradient into the products' positions.
+    fn output_adjoint(d: [Lane; 6]) -> [Lane; 6];
+    /// `Gᵀ u` for a column `u` of `A` values: the adjoint of [`Tile::weight`], how the weight
+    /// gradient carries the products' gradient back to the kernel's taps.
+    fn weight_adjoint(u: [Lane; 6]) -> [Lane; 3];
 }
 
 struct F2;
@@ -123,6 +129,16 @@ impl Tile for F2 {
     fn output(m: [Lane; 6]) -> [Lane; 6] {
         let z = Lane::ZERO;
         [m[0] + m[1] + m[2], m[1] - m[2] - m[3], z, z, z, z]
+    }
+    #[inline(always)]
+    fn output_adjoint(d: [Lane; 6]) -> [Lane; 6] {
+        let z = Lane::ZERO;
+        [d[0], d[0] + d[1], d[0] - d[1], z - d[1], z, z]
+    }
+    #[inline(always)]
+    fn weight_adjoint(u: [Lane; 6]) -> [Lane; 3] {
+        let (s, d) = ((u[1] + u[2]) * 0.5, (u[1] - u[2]) * 0.5);
+        [u[0] + s, d, s + u[3]]
     }
 }
 
@@ -177,6 +193,33 @@ impl Tile for F4 {
             z,
         ]
     }
+    #[inline(always)]
+    fn output_adjoint(d: [Lane; 6]) -> [Lane; 6] {
+        // Columns of Aᵀ (see `output`): [1 0 0 0], [1 1 1 1], [1 -1 1 -1], [1 2 4 8],
+        // [1 -2 4 -8], [0 0 0 1].
+        let (even, odd) = (d[0] + d[2], d[1] + d[3]);
+        let (even4, odd8) = (d[0] + d[2] * 4.0, d[1] * 2.0 + d[3] * 8.0);
+        [
+            d[0],
+            even + odd,
+            even - odd,
+            even4 + odd8,
+            even4 - odd8,
+            d[3],
+        ]
+    }
+    #[inline(always)]
+    fn weight_adjoint(u: [Lane; 6]) -> [Lane; 3] {
+        // Columns of G (see `weight`): [1/4 -1/6 -1/6 1/24 1/24 0], [0 -1/6 1/6 1/12 -1/12 0],
+        // [0 -1/6 -1/6 1/6 1/6 1].
+        let (s12, d12) = (u[1] + u[2], u[2] - u[1]);
+        let (s34, d34) = (u[3] + u[4], u[3] - u[4]);
+        [
+            u[0] * 0.25 - s12 * (1.0 / 6.0) + s34 * (1.0 / 24.0),
+            d12 * (1.0 / 6.0) + d34 * (1.0 / 12.0),
+            (s34 - s12) * (1.0 / 6.0) + u[5],
+        ]
+    }
 }
 
 impl Variant {
@@ -211,16 +254,41 @@ pub(crate) fn choose(g: &Geometry, o: usize) -> Option<Variant> {
     }
 }
 
+/// Which variant, if any, computes the weight gradient of a convolution: [`choose`]'s, unless
+/// `R2GRASP_WINOGRAD_WEIGHTS` (`off`, `f2`, `f4`; read once) overrides it for this pass alone
+/// (an A/B of the weight gradient; `R2GRASP_WINOGRAD` wins over it). F(4x4, 3x3) was the
+/// faster on every shape in the training step's profile (2026-12-22, AMD EPYC, 2 threads,
+/// weight-gradient seconds F4 / F2 / tap products: layer2's 3x3 0.017 / 0.024 / 0.031, layer3's
+/// 0.029 / 0.077 / 0.050, the RPN 0.121 / 0.163 / 0.160): fewer, larger tiles mean smaller
+/// transformed operands to write and read.
+pub(crate) fn choose_weight_gradient(g: &Geometry, o: usize) -> Option<Variant> {
+    let variant = choose(g, o)?;
+    match (override_from_env(), weights_override_from_env()) {
+        (None, Some(forced)) => forced,
+        _ => Some(variant),
+    }
+}
+
 /// `R2GRASP_WINOGRAD`: `Some(None)` for `off`, `Some(Some(v))` for a variant, `None` when
 /// unset or unknown.
 fn override_from_env() -> Option<Option<Variant>> {
     static FORCED: std::sync::OnceLock<Option<Option<Variant>>> = std::sync::OnceLock::new();
-    *FORCED.get_or_init(|| match std::env::var("R2GRASP_WINOGRAD").ok()?.as_str() {
+    *FORCED.get_or_init(|| parse_override("R2GRASP_WINOGRAD"))
+}
+
+/// `R2GRASP_WINOGRAD_WEIGHTS`, as [`override_from_env`].
+fn weights_override_from_env() -> Option<Option<Variant>> {
+    static FORCED: std::sync::OnceLock<Option<Option<Variant>>> = std::sync::OnceLock::new();
+    *FORCED.get_or_init(|| parse_override("R2GRASP_WINOGRAD_WEIGHTS"))
+}
+
+fn parse_override(var: &str) -> Option<Option<Variant>> {
+    match std::env::var(var).ok()?.as_str() {
         "off" => Some(None),
         "f2" => Some(Some(Variant::F2)),
         "f4" => Some(Some(Variant::F4)),
         _ => None,
-    })
+    }
 }
 
 /// The kernels a call convolves with, `(out, in)` → 9 taps: a weight `[O, C, 3, 3]` itself,
@@ -293,6 +361,173 @@ pub(super) fn input_gradient(
     match variant {
         Variant::F2 => forward_with::<F2>(dy, n, kernels, &ones, &zeros, &back, Then::Nothing),
         Variant::F4 => forward_with::<F4>(dy, n, kernels, &ones, &zeros, &back, Then::Nothing),
+    }
+}
+
+/// The weight gradient `[O, C, 3, 3]` of a 3x3 stride-1 convolution ([`choose`]) of
+/// `x: [N, C, H, W]` for the output gradient `dy: [N, O, H', W']`.
+///
+/// Per tile the forward pass is `Y = Aᵀ (U ⊙ V) A` with `U = G g Gᵀ` and `V = Bᵀ d B`, so
+/// the gradient of the products is `dP = A dY Aᵀ` and `dU = Σ_tiles dP ⊙ V`: one product per
+/// transformed position `k`, `dU_k = dP_k · V_kᵀ` (`[O, tiles] x [tiles, C]`, the tiles as
+/// the inner dimension), then `dg = Gᵀ dU G` per kernel. Image by image (the last step is
+/// linear, so each image's `dU` is carried back and added), the output channels in chunks
+/// whose `dU` stays within [`WEIGHT_CHUNK_FLOATS`]: the RPN's (1024 x 1024, F(4x4, 3x3))
+/// holds one image's transformed input (9.4 MB), a chunk's transformed output gradient
+/// (1 MB) and its `dU` (16 MB) at a time.
+pub(super) fn weight_gradient(
+    variant: Variant,
+    x: &[f32],
+    n: usize,
+    dy: &[f32],
+    o: usize,
+    g: &Geometry,
+) -> Vec<f32> {
+    match variant {
+        Variant::F2 => weight_gradient_with::<F2>(x, n, dy, o, g),
+        Variant::F4 => weight_gradient_with::<F4>(x, n, dy, o, g),
+    }
+}
+
+fn weight_gradient_with<T: Tile>(
+    x: &[f32],
+    n: usize,
+    dy: &[f32],
+    o: usize,
+    g: &Geometry,
+) -> Vec<f32> {
+    let (m, a) = (T::M, T::A);
+    let positions = a * a;
+    let c = g.c;
+    let (chw, out_positions) = (c * g.h * g.w, g.ho * g.wo);
+    assert_eq!(x.len(), n * chw, "winograd: input size");
+    assert_eq!(
+        dy.len(),
+        n * o * out_positions,
+        "winograd: output gradient size"
+    );
+    let mut dw = vec![0.0f32; o * c * 9];
+    if dw.is_empty() || out_positions == 0 {
+        return dw;
+    }
+    let (th, tw) = (g.ho.div_ceil(m), g.wo.div_ceil(m));
+    let tiles = th * tw;
+    let row = tiles.next_multiple_of(LANES);
+    let chunk = chunk_channels(o, c, positions);
+    let mut v = vec![0.0f32; c * positions * row];
+    let mut dp = vec![0.0f32; chunk * positions * row];
+    let mut du = vec![0.0f32; positions * chunk * c];
+    for image in 0..n {
+        v.par_chunks_mut(positions * row)
+            .enumerate()
+            .for_each(|(ch, out)| {
+                let plane = &x[image * chw + ch * g.h * g.w..][..g.h * g.w];
+                transform_plane::<T>(plane, g, tw, tiles, out, row);
+            });
+        for c0 in (0..o).step_by(chunk) {
+            let cn = chunk.min(o - c0);
+            let dp = &mut dp[..cn * positions * row];
+            dp.par_chunks_mut(positions * row)
+                .enumerate()
+                .for_each(|(k, out)| {
+                    let plane = &dy[(image * o + c0 + k) * out_positions..][..out_positions];
+                    transform_gradient_plane::<T>(plane, g, tw, tiles, out, row);
+                });
+            let du = &mut du[..positions * cn * c];
+            du.par_chunks_mut(cn * c).enumerate().for_each(|(k, dst)| {
+                // dU_k = dP_k · V_kᵀ: [cn, tiles] x [tiles, C].
+                let lhs = View::rows(k * row, cn, tiles, positions * row);
+                let rhs = View::rows(k * row, c, tiles, positions * row).t();
+                matmul(
+                    (dst, View::rows(0, cn, c, c)),
+                    (dp, lhs),
+                    (&v, rhs),
+                    false,
+                    Threads::One,
+                );
+            });
+            let du = &*du;
+            dw[c0 * c * 9..(c0 + cn) * c * 9]
+                .par_chunks_mut(c * 9)
+                .enumerate()
+                .for_each(|(k, kernels)| untransform_weights::<T>(du, cn, k, c, kernels));
+        }
+    }
+    dw
+}
+
+/// `A dY Aᵀ` of every `M x M` tile of one channel's output gradient `plane: [H', W']` (zeros
+/// past its edges) into `out: [A², row]` (position-major, one tile per column).
+fn transform_gradient_plane<T: Tile>(
+    plane: &[f32],
+    g: &Geometry,
+    tw: usize,
+    tiles: usize,
+    out: &mut [f32],
+    row: usize,
+) {
+    let (m, a) = (T::M, T::A);
+    for group in (0..tiles).step_by(LANES) {
+        let mut d = [Lane::ZERO; 16]; // [M][M]
+        for l in 0..LANES.min(tiles - group) {
+            let t = group + l;
+            let (ty, tx) = (t / tw, t % tw);
+            for i in 0..m.min(g.ho - ty * m) {
+                let src = &plane[(ty * m + i) * g.wo + tx * m..];
+                for (j, val) in src.iter().take(m.min(g.wo - tx * m)).enumerate() {
+                    d[i * 4 + j].0[l] = *val;
+                }
+            }
+        }
+        // Columns (A d), then rows ((A d) Aᵀ).
+        let mut cols = [Lane::ZERO; 24]; // [A][M]
+        for j in 0..m {
+            let t = T::output_adjoint(std::array::from_fn(|i| {
+                if i < m { d[i * 4 + j] } else { Lane::ZERO }
+            }));
+            for (xi, val) in t.iter().enumerate().take(a) {
+                cols[xi * 4 + j] = *val;
+            }
+        }
+        for xi in 0..a {
+            let t = T::output_adjoint(std::array::from_fn(|j| {
+                if j < m { cols[xi * 4 + j] } else { Lane::ZERO }
+            }));
+            for (nu, val) in t.iter().enumerate().take(a) {
+                out[(xi * a + nu) * row + group..][..LANES].copy_from_slice(&val.0);
+            }
+        }
+    }
+}
+
+/// Adds `Gᵀ dU G` of output channel `k` of a chunk's `du: [A², cn, C]` into its kernels
+/// `[C, 3, 3]`, `LANES` input channels at a time.
+fn untransform_weights<T: Tile>(du: &[f32], cn: usize, k: usize, c: usize, kernels: &mut [f32]) {
+    let a = T::A;
+    for c0 in (0..c).step_by(LANES) {
+        let lanes = LANES.min(c - c0);
+        let mut u = [Lane::ZERO; 36]; // [A][A]
+        for (pos, lane) in u.iter_mut().enumerate().take(a * a) {
+            lane.0[..lanes].copy_from_slice(&du[(pos * cn + k) * c + c0..][..lanes]);
+        }
+        // Columns (Gᵀ u), then rows ((Gᵀ u) G).
+        let mut cols = [[Lane::ZERO; 6]; 3]; // [3][A]
+        for nu in 0..a {
+            let t = T::weight_adjoint(std::array::from_fn(|xi| {
+                if xi < a { u[xi * a + nu] } else { Lane::ZERO }
+            }));
+            for (i, val) in t.iter().enumerate() {
+                cols[i][nu] = *val;
+            }
+        }
+        for (i, col) in cols.iter().enumerate() {
+            let t = T::weight_adjoint(*col);
+            for (j, val) in t.iter().enumerate() {
+                for (l, v) in val.0[..lanes].iter().enumerate() {
+                    kernels[(c0 + l) * 9 + i * 3 + j] += v;
+                }
+            }
+        }
     }
 }
 
@@ -776,6 +1011,51 @@ mod tests {
         one_dimensional::<F4>();
     }
 
+    /// The weight gradient's transforms are the adjoints of the forward ones:
+    /// `⟨A d, p⟩ = ⟨d, Aᵀ p⟩` and `⟨Gᵀ u, g⟩ = ⟨u, G g⟩` for any vectors (integer data:
+    /// exact up to the thirds and sixths of F(4x4)'s G).
+    fn adjoints<T: Tile>() {
+        let lane = |v: f32| Lane([v; LANES]);
+        let dot = |a: &[Lane], b: &[Lane]| -> f64 {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| x.0[0] as f64 * y.0[0] as f64)
+                .sum()
+        };
+        for seed in 0..20u32 {
+            let value = |k: u32| lane(((seed * 37 + k * 11) % 15) as f32 - 7.0);
+            let d: [Lane; 6] = std::array::from_fn(|i| {
+                if i < T::M {
+                    value(i as u32)
+                } else {
+                    Lane::ZERO
+                }
+            });
+            let p: [Lane; 6] = std::array::from_fn(|i| {
+                if i < T::A {
+                    value(20 + i as u32)
+                } else {
+                    Lane::ZERO
+                }
+            });
+            let (lhs, rhs) = (dot(&T::output_adjoint(d), &p), dot(&d, &T::output(p)));
+            assert!((lhs - rhs).abs() <= 1e-9, "F{} A: {lhs} vs {rhs}", T::M);
+            let g: [Lane; 3] = std::array::from_fn(|i| value(40 + i as u32));
+            let (lhs, rhs) = (dot(&T::weight_adjoint(p), &g), dot(&p, &T::weight(g)));
+            assert!(
+                (lhs - rhs).abs() <= 1e-4 * (1.0 + rhs.abs()),
+                "F{} G: {lhs} vs {rhs}",
+                T::M
+            );
+        }
+    }
+
+    #[test]
+    fn the_weight_gradient_transforms_are_the_adjoints() {
+        adjoints::<F2>();
+        adjoints::<F4>();
+    }
+
     /// A deterministic pseudo-random value in [-1, 1).
     fn noise(seed: u64, len: usize) -> Vec<f32> {
         let mut rng = grasp_geom::rng::SplitMix64::new(seed);
@@ -818,6 +1098,16 @@ mod tests {
             let scale = noise(3, o);
             let bias = noise(4, o);
             let residual = noise(5, n * o * g.ho * g.wo);
+            let dy = noise(6, n * o * g.ho * g.wo);
+            let want = super::super::taps::backward(&x, n, &wt, &dy, &g, false, true).1;
+            for variant in [Variant::F2, Variant::F4] {
+                let got = weight_gradient(variant, &x, n, &dy, o, &g);
+                let err = relative(&got, want.as_ref().unwrap());
+                assert!(
+                    err <= 1e-5,
+                    "{variant:?} {n}x{c}x{h}x{w} pad {pad} -> {o} dw: {err:e}"
+                );
+            }
             for then in [Then::Nothing, Then::Relu, Then::AddRelu(&residual[..])] {
                 let want = super::super::taps::forward(&x, n, &wt, &scale, &bias, &g, then);
                 for variant in [Variant::F2, Variant::F4] {
@@ -836,8 +1126,8 @@ mod tests {
     fn every_resnet50_shape_matches_the_direct_convolution() {
         // The 3x3 stride-1 convolutions of ResNet-50 C4 and the RPN at 512 px (layer1 64 ch
         // at 128x128, layer2 128 at 64x64, layer3 256 at 32x32, the RPN 1024 at 32x32), and
-        // an odd-sized input (500x375 px: layer3 at 32x24): forward and input gradient,
-        // against the shifted-tap products, within 1e-4 of the output's largest value.
+        // an odd-sized input (500x375 px: layer3 at 32x24): forward, input gradient and
+        // weight gradient, against the shifted-tap products, within 1e-4 of the output's largest value.
         // Inputs like a network's: ReLU outputs (non-negative), weights ~ He init.
         for (c, o, h, w) in [
             (64, 64, 128, 128),
@@ -854,8 +1144,8 @@ mod tests {
             let zeros = vec![0.0f32; o];
             let want = super::super::taps::forward(&x, 1, &wt, &ones, &zeros, &g, Then::Nothing);
             let dy = noise(8, o * g.ho * g.wo);
-            let (dx_want, _) = super::super::taps::backward(&x, 1, &wt, &dy, &g, true, false);
-            let dx_want = dx_want.unwrap();
+            let (dx_want, dw_want) = super::super::taps::backward(&x, 1, &wt, &dy, &g, true, true);
+            let (dx_want, dw_want) = (dx_want.unwrap(), dw_want.unwrap());
             for variant in [Variant::F2, Variant::F4] {
                 let got = forward(variant, &x, 1, &wt, &ones, &zeros, &g, Then::Nothing);
                 let err = relative(&got, &want);
@@ -863,6 +1153,9 @@ mod tests {
                 let dx = input_gradient(variant, &dy, 1, &wt, &g);
                 let err = relative(&dx, &dx_want);
                 assert!(err <= 1e-4, "{variant:?} {c}->{o} @{h}x{w} dx: {err:e}");
+                let dw = weight_gradient(variant, &x, 1, &dy, o, &g);
+                let err = relative(&dw, &dw_want);
+                assert!(err <= 1e-4, "{variant:?} {c}->{o} @{h}x{w} dw: {err:e}");
             }
         }
     }
@@ -871,7 +1164,7 @@ mod tests {
     fn any_thread_count_gives_the_same_result() {
         // The work split follows rayon's thread count (tasks, channel chunks, the
         // position-parallel mode of the RPN-like shape): 1, 2, 3 and 16 threads agree with
-        // the direct convolution and with each other, on a many-tile shape (layer1-like)
+        // the direct convolution and with each other (forward and weight gradient), on a many-tile shape (layer1-like)
         // and a few-tile wide one (RPN-like, 8x8 output: one tile row of F(4x4)).
         for (c, o, h, w) in [(64, 64, 40, 36), (512, 320, 8, 8)] {
             let g = geometry(2, c, h, w, 1);
@@ -879,7 +1172,11 @@ mod tests {
             let wt = noise(10, o * c * 9);
             let (ones, zeros) = (vec![1.0f32; o], vec![0.0f32; o]);
             let want = super::super::taps::forward(&x, 2, &wt, &ones, &zeros, &g, Then::Nothing);
-            let mut first: Option<Vec<f32>> = None;
+            let dy = noise(11, 2 * o * g.ho * g.wo);
+            let dw_want = super::super::taps::backward(&x, 2, &wt, &dy, &g, false, true)
+                .1
+                .unwrap();
+            let mut first: Option<(Vec<f32>, Vec<f32>)> = None;
             for threads in [1, 2, 3, 16] {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
@@ -889,9 +1186,15 @@ mod tests {
                     .install(|| forward(Variant::F4, &x, 2, &wt, &ones, &zeros, &g, Then::Nothing));
                 let err = relative(&got, &want);
                 assert!(err <= 1e-4, "{threads} threads, {c}->{o}: {err:e}");
+                let dw = pool.install(|| weight_gradient(Variant::F2, &x, 2, &dy, o, &g));
+                let err = relative(&dw, &dw_want);
+                assert!(err <= 1e-4, "{threads} threads, {c}->{o} dw: {err:e}");
                 match &first {
-                    Some(f) => assert!(relative(&got, f) <= 1e-6, "{threads} threads"),
-                    None => first = Some(got),
+                    Some((f, fw)) => {
+                        assert!(relative(&got, f) <= 1e-6, "{threads} threads");
+                        assert!(relative(&dw, fw) <= 1e-6, "{threads} threads dw");
+                    }
+                    None => first = Some((got, dw)),
                 }
             }
         }
