@@ -40,3 +40,6 @@ pub use detector::{Detector, Which, checkpoint_path};
 pub use layout::RunLayout;
 pub use pose::{PoseOptions, PosedGrasp};
 pub use r2cnn_model::Grasp;
+/// The allocator setting of the inference entry points: call it once, first, in a program
+/// that runs a [`Detector`] (see `r2cnn_ops::memory`).
+pub use r2cnn_ops::memory::keep_freed_memory;

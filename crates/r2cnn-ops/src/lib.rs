@@ -12,13 +12,15 @@
 //! - [`scale_add`]: `a·y + b·x (+ c·z)` in one pass in `y`'s buffer on flex (the
 //!   element-wise steps of train's SGD update), Burn's arithmetic elsewhere;
 //! - [`profile`]: seconds per kernel, shape and pass, opt-in, for the benches' tables;
+//! - [`memory`]: the allocator setting the inference entry points make (freed buffers kept
+//!   for the next call instead of fresh pages from the kernel);
 //! - [`backend`]: devices by name (`--device cuda:1`, `wgpu:cpu`…), opened with clear errors
 //!   ([`cuda_driver`] asks the NVIDIA driver first).
 //!
 //! Only flex has the kernels (`Flex` and `Autodiff<Flex>`, f32), reached through one backend
 //! extension (`extension`); the matrix products go through a bounds-checked wrapper over the
-//! `gemm` crate (`gemm`). That wrapper and the driver probe are the workspace's only unsafe
-//! code. Each op's tests sit beside it and run the kernel against the
+//! `gemm` crate (`gemm`). That wrapper, the driver probe and the two `mallopt` calls of
+//! [`memory`] are the workspace's only unsafe code. Each op's tests sit beside it and run the kernel against the
 //! generic path. The network itself (`r2cnn-model`) calls these functions and holds no
 //! kernel, no device code and no unsafe code.
 
@@ -29,6 +31,7 @@ pub mod cuda_driver;
 mod extension;
 mod gemm;
 mod max_pool;
+pub mod memory;
 pub mod profile;
 mod relu;
 pub mod roi_align;

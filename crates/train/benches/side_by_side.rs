@@ -38,6 +38,10 @@
 //! convolution and RoIAlign call by layer kind and pass — forward, backward-data,
 //! backward-weights) and prints it as a markdown table before the result line, which gains
 //! a `profile` field.
+//!
+//! `--task infer` first makes the allocator setting of the inference entry points
+//! (`r2cnn_ops::memory::keep_freed_memory`, as `eval` does; the result line says whether it
+//! took); training runs with the allocator's defaults, as `train` does.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -290,6 +294,9 @@ pub fn main() {
     // The last repetition's kernel times (`--profile`) and its wall time.
     let mut profile = None;
     if args.task == "infer" {
+        // As the inference entry points do (`eval`, `detector::keep_freed_memory`).
+        let kept = r2cnn_ops::memory::keep_freed_memory();
+        extra.insert("keep_freed_memory".into(), kept.into());
         let model = init_model(&plain, args.seed);
         let x = images_to_tensor(&images, &plain);
         sync(&plain);
