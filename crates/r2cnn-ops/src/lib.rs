@@ -20,8 +20,8 @@
 //! Only flex has the kernels (`Flex` and `Autodiff<Flex>`, f32), reached through one backend
 //! extension (`extension`); the matrix products go through a bounds-checked wrapper over the
 //! `gemm` crate (`gemm`). That wrapper, the driver probe and the two `mallopt` calls of
-//! [`memory`] are the workspace's only unsafe code. Each op's tests sit beside it and run the kernel against the
-//! generic path. The network itself (`r2cnn-model`) calls these functions and holds no
+//! [`memory`] are the workspace's only unsafe code. Each op's tests sit beside it and run
+//! the kernel against the generic path. The network itself (`r2cnn-model`) calls these functions and holds no
 //! kernel, no device code and no unsafe code.
 
 pub mod backend;
