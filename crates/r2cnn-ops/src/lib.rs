@@ -5,6 +5,8 @@
 //! - [`conv2d`] (`conv/`): every convolution, with what follows it ([`Then`]); on flex the
 //!   shifted-tap op with its own backward pass and the fused output pass, elsewhere the
 //!   columns product or Burn's `conv2d`; [`conv_layer`] runs Burn's `Conv2d` layers through it;
+//! - [`linear::forward_cat`]: a fully connected layer over concatenated inputs, part by part
+//!   outside autodiff devices (no concatenated copy), over the concatenation otherwise;
 //! - [`relu`]: a ReLU keeping its output for the backward pass on flex, Burn's elsewhere;
 //! - [`max_pool2d`]: plain loops on flex outside autodiff graphs, Burn's otherwise;
 //! - [`RoiAlign::forward`] (`roi_align/`): the flex op (plain loops over each box's sparse
@@ -30,6 +32,7 @@ pub mod conv_layer;
 pub mod cuda_driver;
 mod extension;
 mod gemm;
+pub mod linear;
 mod max_pool;
 pub mod memory;
 pub mod profile;

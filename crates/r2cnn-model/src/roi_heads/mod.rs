@@ -144,29 +144,27 @@ impl RoiHeads {
             None => features,
         };
         let c = features.dims()[1];
-        let mut per_image = Vec::with_capacity(n);
+        // Per pooled shape, the `[R, C·h·w]` features of every image's boxes, image-major.
+        let mut per_shape: Vec<Vec<Tensor<2>>> =
+            vec![Vec::with_capacity(n); self.pooled_sizes.len()];
         for (i, b) in boxes.iter().enumerate() {
             if b.is_empty() {
                 continue;
             }
             let f = features.clone().slice([i..i + 1, 0..c, 0..h, 0..w]);
-            let pooled: Vec<Tensor<2>> = self
-                .pooled_sizes
-                .iter()
-                .map(|&[ph, pw]| {
-                    let align = RoiAlign {
-                        out_h: ph,
-                        out_w: pw,
-                        spatial_scale: self.spatial_scale,
-                        sampling_ratio: self.sampling_ratio,
-                    };
-                    align.forward(f.clone(), b).flatten::<2>(1, 3)
-                })
-                .collect();
-            per_image.push(Tensor::cat(pooled, 1));
+            for (&[ph, pw], shape) in self.pooled_sizes.iter().zip(&mut per_shape) {
+                let align = RoiAlign {
+                    out_h: ph,
+                    out_w: pw,
+                    spatial_scale: self.spatial_scale,
+                    sampling_ratio: self.sampling_ratio,
+                };
+                shape.push(align.forward(f.clone(), b).flatten::<2>(1, 3));
+            }
         }
-        let x = Tensor::cat(per_image, 0);
-        let x = relu(self.fc1.forward(x));
+        let parts: Vec<Tensor<2>> = per_shape.into_iter().map(|s| Tensor::cat(s, 0)).collect();
+        // fc1 over the shapes side by side, without concatenating them at inference.
+        let x = relu(r2cnn_ops::linear::forward_cat(&self.fc1, parts));
         let x = relu(self.fc2.forward(x));
         RoiOutput {
             class_logits: self.cls_score.forward(x.clone()),
