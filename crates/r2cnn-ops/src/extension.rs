@@ -73,6 +73,18 @@ pub trait R2cnnOps: Backend {
     /// RoIAlign of one image's features `[1, C, H, W]` → `[R, C, out_h, out_w]`.
     fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self>;
 
+    /// `acc + x · weight[first_row..first_row + K]` in `acc`'s buffer, outside autodiff graphs
+    /// (the rows of a fully connected layer's weight that one part of its input meets).
+    ///
+    /// # Shapes
+    /// `acc: [R, N]`, `x: [R, K]`, `weight: [K_all, N]` → `[R, N]`
+    fn matmul_add_rows(
+        acc: FloatTensor<Self>,
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        first_row: usize,
+    ) -> FloatTensor<Self>;
+
     /// Max pooling `[N, C, H, W]` → `[N, C, H', W']` with `pool = [kernel, stride, padding]`
     /// (symmetric padding counting as −∞, dilation 1, floor mode).
     fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self>;
@@ -139,6 +151,15 @@ impl R2cnnOps for Flex {
 
     fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self> {
         super::roi_align::forward(features, &taps)
+    }
+
+    fn matmul_add_rows(
+        acc: FloatTensor<Self>,
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        first_row: usize,
+    ) -> FloatTensor<Self> {
+        super::linear::matmul_add_rows_flex(acc, &x, &weight, first_row)
     }
 
     fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self> {
@@ -209,6 +230,22 @@ impl<C: CheckpointStrategy> R2cnnOps for Autodiff<Flex, C> {
 
     fn roi_align(features: FloatTensor<Self>, taps: Arc<RoiTaps>) -> FloatTensor<Self> {
         super::roi_align::autodiff::<C>(features, taps)
+    }
+
+    fn matmul_add_rows(
+        acc: FloatTensor<Self>,
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        first_row: usize,
+    ) -> FloatTensor<Self> {
+        // Outside autodiff graphs, as `scale_add`: the values, untracked.
+        let out = super::linear::matmul_add_rows_flex(
+            acc.into_primitive(),
+            x.primitive(),
+            weight.primitive(),
+            first_row,
+        );
+        FloatTensor::<Self>::new(out)
     }
 
     fn max_pool2d(x: FloatTensor<Self>, pool: [[usize; 2]; 3]) -> FloatTensor<Self> {

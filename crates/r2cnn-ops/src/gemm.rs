@@ -10,6 +10,8 @@
 //! reads or writes lies inside its slice, so the call is sound for any arguments.
 #![allow(unsafe_code)]
 
+use rayon::prelude::*;
+
 /// Whether a product runs on the calling thread or on rayon's pool.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Threads {
@@ -17,7 +19,17 @@ pub(crate) enum Threads {
     One,
     /// On rayon's global pool.
     Pool,
+    /// On rayon's global pool, one single-threaded product per block of the destination's
+    /// columns (at least [`MIN_BLOCK_COLUMNS`] wide, one block per thread): each thread packs
+    /// the left operand once and its own columns of the right one, with no synchronisation
+    /// inside the product. For fc1's `[300, 12544] x [12544, 1024]` (2 threads, Zen 3 EPYC,
+    /// 2026-12-22): 0.045 s (171 GFLOP/s) against 0.052 s (150) on the pool's own split, 0.048
+    /// s split by rows.
+    Columns,
 }
+
+/// The narrowest column block of [`Threads::Columns`].
+pub(crate) const MIN_BLOCK_COLUMNS: usize = 128;
 
 /// A `rows x cols` matrix whose element `(r, c)` is `data[offset + r·row_stride + c·col_stride]`.
 #[derive(Debug, Clone, Copy)]
@@ -123,38 +135,61 @@ pub(crate) fn matmul(
         }
         return;
     }
-    let parallelism = match threads {
-        Threads::One => gemm::Parallelism::None,
-        Threads::Pool => gemm::Parallelism::Rayon(0),
-    };
     let (alpha, beta) = (if accumulate { 1.0 } else { 0.0 }, 1.0);
-    // SAFETY: every element gemm touches is (offset + i·row_stride + j·col_stride) for
-    // i < rows, j < cols of its view, at most `end() - 1` (computed without overflow), checked above to lie inside the slice the
-    // pointer comes from; dst is exclusively borrowed and its view does not overlap itself;
-    // the three slices are distinct borrows, so dst aliases neither operand. With
-    // `read_dst = false` (not accumulating) gemm never reads dst.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr().add(d.offset),
-            d.col_stride as isize,
-            d.row_stride as isize,
-            accumulate,
-            lhs.as_ptr().add(l.offset),
-            l.col_stride as isize,
-            l.row_stride as isize,
-            rhs.as_ptr().add(r.offset),
-            r.col_stride as isize,
-            r.row_stride as isize,
-            alpha,
-            beta,
-            false,
-            false,
-            false,
-            parallelism,
-        );
+    let product = |n: usize, dst: usize, rhs: usize, parallelism: gemm::Parallelism| {
+        // SAFETY: every element gemm touches is (offset + i·row_stride + j·col_stride) for
+        // i < rows, j < cols of its view, at most `end() - 1` (computed without overflow),
+        // checked above to lie inside the slice the pointer comes from; a column block is
+        // columns `j0..j0 + n` of its view, so inside it too. dst is exclusively borrowed and
+        // its view does not overlap itself, so column blocks of it (on other threads) are
+        // disjoint; the three slices are distinct borrows, so dst aliases neither operand.
+        // With `read_dst = false` (not accumulating) gemm never reads dst.
+        unsafe {
+            gemm::gemm(
+                m,
+                n,
+                k,
+                dst as *mut f32,
+                d.col_stride as isize,
+                d.row_stride as isize,
+                accumulate,
+                lhs.as_ptr().add(l.offset),
+                l.col_stride as isize,
+                l.row_stride as isize,
+                rhs as *const f32,
+                r.col_stride as isize,
+                r.row_stride as isize,
+                alpha,
+                beta,
+                false,
+                false,
+                false,
+                parallelism,
+            );
+        }
+    };
+    // Addresses, not pointers, so that the column blocks can cross threads.
+    let dst0 = dst[d.offset..].as_mut_ptr() as usize;
+    let rhs0 = rhs[r.offset..].as_ptr() as usize;
+    match threads {
+        Threads::One => product(n, dst0, rhs0, gemm::Parallelism::None),
+        Threads::Pool => product(n, dst0, rhs0, gemm::Parallelism::Rayon(0)),
+        Threads::Columns => {
+            let blocks = rayon::current_num_threads()
+                .min(n.div_ceil(MIN_BLOCK_COLUMNS))
+                .max(1);
+            let width = n.div_ceil(blocks);
+            let size = std::mem::size_of::<f32>();
+            (0..n.div_ceil(width)).into_par_iter().for_each(|b| {
+                let j0 = b * width;
+                product(
+                    width.min(n - j0),
+                    dst0 + j0 * d.col_stride * size,
+                    rhs0 + j0 * r.col_stride * size,
+                    gemm::Parallelism::None,
+                );
+            });
+        }
     }
 }
 
@@ -190,7 +225,7 @@ mod tests {
         let l = View::rows(3, 5, 6, 13);
         let r = View::rows(10, 7, 6, 11).t();
         let want = naive(&lhs, l, &rhs, r);
-        for threads in [Threads::One, Threads::Pool] {
+        for threads in [Threads::One, Threads::Pool, Threads::Columns] {
             // dst: a 5x7 window of a 9-wide buffer, prefilled.
             let mut dst = vec![1.0f32; 9 * 6];
             let d = View::rows(2, 5, 7, 9);
@@ -220,6 +255,51 @@ mod tests {
                     assert_eq!(dt[j * 5 + i], want[i * 7 + j]);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn column_blocks_cover_every_column_once() {
+        // Wide enough for several blocks of at least MIN_BLOCK_COLUMNS, with a ragged last
+        // one; row-major and column-major destinations inside a larger buffer, on pools of
+        // 1, 2, 3 and 16 threads. Integer-valued data: exact sums.
+        let (m, k, n) = (5, 9, 3 * MIN_BLOCK_COLUMNS + 17);
+        let lhs: Vec<f32> = (0..m * k).map(|v| ((v * 7) % 9) as f32 - 4.0).collect();
+        let rhs: Vec<f32> = (0..k * n).map(|v| ((v * 5) % 7) as f32 - 3.0).collect();
+        let (l, r) = (View::rows(0, m, k, k), View::rows(0, k, n, n));
+        let want = naive(&lhs, l, &rhs, r);
+        for threads in [1, 2, 3, 16] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                for (d, at) in [
+                    (View::rows(1, m, n, n + 2), (n + 2, 1)),
+                    (View::rows(0, n, m, m + 1).t(), (1, m + 1)),
+                ] {
+                    let mut dst = vec![0.5f32; (n + 2) * (m + 1)];
+                    matmul((&mut dst, d), (&lhs, l), (&rhs, r), true, Threads::Columns);
+                    let mut inside = vec![false; dst.len()];
+                    for i in 0..m {
+                        for j in 0..n {
+                            let at = d.offset + i * at.0 + j * at.1;
+                            inside[at] = true;
+                            assert_eq!(
+                                dst[at],
+                                want[i * n + j] + 0.5,
+                                "({i}, {j}), {threads} threads"
+                            );
+                        }
+                    }
+                    for (index, v) in dst.iter().enumerate() {
+                        assert!(
+                            inside[index] || *v == 0.5,
+                            "{threads} threads: wrote {index}"
+                        );
+                    }
+                }
+            });
         }
     }
 

@@ -7,11 +7,20 @@
 //! above glibc's largest mmap threshold, arrives as 8,600 fresh pages each call — 0.025–0.028 s
 //! of a 0.47 s inference (2 threads, Zen 3 EPYC, 2026-12-22), where the three products take
 //! the time of the one (the weight's rows of one part are contiguous: a view, no copy).
-//! On autodiff devices the layer keeps the concatenation: a product of a weight slice would
-//! give the weight a gradient of its full size per part.
+//! On flex the parts' products add into one output, split by its columns across threads
+//! ([`Threads::Columns`]: fc1's 18 GFLOP in 0.105–0.107 s against 0.109–0.117 s for flex's
+//! own matmul over the concatenation, same process, alternating); other backends sum Burn's
+//! products. On autodiff devices the layer keeps the concatenation: a product of a weight
+//! slice would give the weight a gradient of its full size per part.
 
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Dispatch, Flex};
 use burn::nn::Linear;
 use burn::prelude::*;
+
+use super::extension::R2cnnOps;
+use super::gemm::{Threads, View, matmul};
+use super::{contiguous, f32s, supported};
 
 /// `linear.forward(Tensor::cat(parts, 1))`; outside autodiff devices computed part by part.
 ///
@@ -39,7 +48,7 @@ pub fn forward_cat(linear: &Linear, parts: Vec<Tensor<2>>) -> Tensor<2> {
     // values in the order of the `val()` calls).
     let weight = linear.weight.val();
     let bias = linear.bias.as_ref().map(|b| b.val());
-    let [d_input, d_output] = weight.dims();
+    let d_input = weight.dims()[0];
     assert_eq!(
         widths.iter().sum::<usize>(),
         d_input,
@@ -48,19 +57,10 @@ pub fn forward_cat(linear: &Linear, parts: Vec<Tensor<2>>) -> Tensor<2> {
     );
     let product = if parts.len() == 1 || parts[0].device().is_autodiff() {
         Tensor::cat(parts, 1).matmul(weight)
+    } else if supported(&parts[0]) {
+        products_flex(parts, &widths, weight)
     } else {
-        let mut row = 0;
-        let mut sum: Option<Tensor<2>> = None;
-        for (part, k) in parts.into_iter().zip(widths) {
-            let rows_of_part = weight.clone().slice([row..row + k, 0..d_output]);
-            row += k;
-            let y = part.matmul(rows_of_part);
-            sum = Some(match sum {
-                None => y,
-                Some(s) => s + y,
-            });
-        }
-        sum.expect("at least one part")
+        products(parts, &widths, weight)
     };
     match bias {
         Some(b) => product + b.unsqueeze(),
@@ -68,10 +68,78 @@ pub fn forward_cat(linear: &Linear, parts: Vec<Tensor<2>>) -> Tensor<2> {
     }
 }
 
+/// `Σ_s parts_s · weight[rows_s]` in Burn's operations (any backend).
+fn products(parts: Vec<Tensor<2>>, widths: &[usize], weight: Tensor<2>) -> Tensor<2> {
+    let d_output = weight.dims()[1];
+    let mut row = 0;
+    let mut sum: Option<Tensor<2>> = None;
+    for (part, &k) in parts.into_iter().zip(widths) {
+        let rows_of_part = weight.clone().slice([row..row + k, 0..d_output]);
+        row += k;
+        let y = part.matmul(rows_of_part);
+        sum = Some(match sum {
+            None => y,
+            Some(s) => s + y,
+        });
+    }
+    sum.expect("at least one part")
+}
+
+/// [`products`] on flex: each part's product added into one output buffer, split by columns
+/// across threads.
+fn products_flex(parts: Vec<Tensor<2>>, widths: &[usize], weight: Tensor<2>) -> Tensor<2> {
+    let (rows, d_output) = (parts[0].dims()[0], weight.dims()[1]);
+    let mut sum = Tensor::<2>::zeros([rows, d_output], &parts[0].device()).into_dispatch();
+    let weight = weight.into_dispatch();
+    let mut row = 0;
+    for (part, &k) in parts.into_iter().zip(widths) {
+        sum =
+            <Dispatch as R2cnnOps>::matmul_add_rows(sum, part.into_dispatch(), weight.clone(), row);
+        row += k;
+    }
+    Tensor::from_dispatch(sum)
+}
+
+/// `acc + x · weight[first_row..first_row + K]` in `acc`'s buffer on flex: one product into
+/// the output's columns, one column block per thread ([`Threads::Columns`]).
+pub(super) fn matmul_add_rows_flex(
+    acc: FloatTensor<Flex>,
+    x: &FloatTensor<Flex>,
+    weight: &FloatTensor<Flex>,
+    first_row: usize,
+) -> FloatTensor<Flex> {
+    let dims = |t: &FloatTensor<Flex>| -> [usize; 2] {
+        let d = burn::backend::TensorMetadata::shape(t).dims::<2>();
+        [d[0], d[1]]
+    };
+    let ([r, n], [rx, k], [k_all, nw]) = (dims(&acc), dims(x), dims(weight));
+    assert!(
+        rx == r && nw == n && first_row + k <= k_all,
+        "matmul_add_rows: [{r}, {n}] + [{rx}, {k}] x rows {first_row}..{} of [{k_all}, {nw}]",
+        first_row + k
+    );
+    let x = contiguous(x.clone());
+    let weight = contiguous(weight.clone());
+    let mut acc = contiguous(acc);
+    let (start, end) = acc
+        .layout()
+        .contiguous_offsets()
+        .expect("contiguous after ops::contiguous");
+    let out = &mut acc.storage_mut::<f32>()[start..end];
+    matmul(
+        (out, View::rows(0, r, n, n)),
+        (f32s(&x), View::rows(0, r, k, k)),
+        (f32s(&weight), View::rows(first_row * n, k, n, n)),
+        true,
+        Threads::Columns,
+    );
+    acc
+}
+
 #[cfg(test)]
 mod tests {
     use burn::nn::LinearConfig;
-    use burn::tensor::{Distribution, Tolerance};
+    use burn::tensor::{Distribution, TensorData, Tolerance};
 
     use super::*;
 
@@ -96,6 +164,35 @@ mod tests {
             got.into_data()
                 .assert_approx_eq::<f32>(&expected.into_data(), Tolerance::absolute(1e-4));
         }
+    }
+
+    #[test]
+    fn the_generic_path_and_the_flex_kernel_agree_with_one_product() {
+        // Both ways of summing the parts against one product over the concatenation, on
+        // integer-valued data (exact sums, so exact equality).
+        let device = Device::flex();
+        let widths = [3 * 49, 3 * 33, 3 * 33];
+        let k: usize = widths.iter().sum();
+        let ints = |n: usize, s: usize| -> Vec<f32> {
+            (0..n).map(|v| ((v * s) % 7) as f32 - 3.0).collect()
+        };
+        let weight = Tensor::<2>::from_data(TensorData::new(ints(k * 300, 5), [k, 300]), &device);
+        let parts: Vec<Tensor<2>> = widths
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| {
+                Tensor::from_data(TensorData::new(ints(11 * w, 3 + i), [11, w]), &device)
+            })
+            .collect();
+        let want = Tensor::cat(parts.clone(), 1)
+            .matmul(weight.clone())
+            .into_data();
+        products(parts.clone(), &widths, weight.clone())
+            .into_data()
+            .assert_eq(&want, true);
+        products_flex(parts, &widths, weight)
+            .into_data()
+            .assert_eq(&want, true);
     }
 
     #[test]
