@@ -41,5 +41,17 @@ pub use layout::RunLayout;
 pub use pose::{PoseOptions, PosedGrasp};
 pub use r2cnn_model::Grasp;
 /// The allocator setting of the inference entry points: call it once, first, in a program
-/// that runs a [`Detector`] (see `r2cnn_ops::memory`).
+/// that runs a [`Detector`] (see `r2cnn_ops::memory`; [`tune_for_inference`] makes it too).
 pub use r2cnn_ops::memory::keep_freed_memory;
+
+/// The process settings of the inference entry points (`eval`, the inference bench): freed
+/// buffers kept in glibc's heap ([`keep_freed_memory`]) and the Winograd convolutions'
+/// transformed weights kept from one image to the next, up to 256 MiB
+/// (`r2cnn_ops::conv::keep_transformed_weights`: about 200 MB for ResNet-50 C4 and the RPN,
+/// 0.02 s less per 512 px image on 2 cores). Call it once, first, in a program that runs a
+/// [`Detector`] and trains nothing in the same process. Returns whether the allocator setting
+/// took (false where the allocator is not glibc's).
+pub fn tune_for_inference() -> bool {
+    r2cnn_ops::conv::keep_transformed_weights(r2cnn_ops::conv::DEFAULT_TRANSFORMED_WEIGHT_BYTES);
+    keep_freed_memory()
+}

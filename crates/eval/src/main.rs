@@ -363,9 +363,10 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     let cli = Cli::parse();
-    // Every command runs the network: freed buffers stay in the heap for the next image
-    // (`r2cnn_ops::memory`; false only where the allocator is not glibc's).
-    detector::keep_freed_memory();
+    // Every command runs the network and none trains: freed buffers stay in the heap for the
+    // next image (`r2cnn_ops::memory`; false only where the allocator is not glibc's), the
+    // Winograd convolutions keep their transformed weights (`r2cnn_ops::conv`).
+    detector::tune_for_inference();
     // `eval score ... | head`: end quietly when the reader goes away, as any Unix tool does.
     // Not for the service, which must outlive whoever reads its log (its sockets never
     // raise SIGPIPE: std sends with MSG_NOSIGNAL).

@@ -39,9 +39,11 @@
 //! backward-weights) and prints it as a markdown table before the result line, which gains
 //! a `profile` field.
 //!
-//! `--task infer` first makes the allocator setting of the inference entry points
-//! (`r2cnn_ops::memory::keep_freed_memory`, as `eval` does; the result line says whether it
-//! took); training runs with the allocator's defaults, as `train` does.
+//! `--task infer` first makes the process settings of the inference entry points, as `eval`
+//! does (`detector::tune_for_inference`: `r2cnn_ops::memory::keep_freed_memory`, whose result
+//! the result line records, and `r2cnn_ops::conv::keep_transformed_weights`, off with
+//! `R2GRASP_KEEP_TRANSFORMED=0` for an A/B run); training runs with the defaults, as `train`
+//! does.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -294,9 +296,15 @@ pub fn main() {
     // The last repetition's kernel times (`--profile`) and its wall time.
     let mut profile = None;
     if args.task == "infer" {
-        // As the inference entry points do (`eval`, `detector::keep_freed_memory`).
+        // As the inference entry points do (`eval`, `detector::tune_for_inference`).
         let kept = r2cnn_ops::memory::keep_freed_memory();
         extra.insert("keep_freed_memory".into(), kept.into());
+        let transformed = match std::env::var("R2GRASP_KEEP_TRANSFORMED").as_deref() {
+            Ok("0") => 0,
+            _ => r2cnn_ops::conv::DEFAULT_TRANSFORMED_WEIGHT_BYTES,
+        };
+        r2cnn_ops::conv::keep_transformed_weights(transformed);
+        extra.insert("keep_transformed_bytes".into(), transformed.into());
         let model = init_model(&plain, args.seed);
         let x = images_to_tensor(&images, &plain);
         sync(&plain);

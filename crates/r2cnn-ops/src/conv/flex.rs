@@ -72,7 +72,13 @@ pub(crate) fn forward(
         ),
         Some(variant) => profile::timed(
             || key(variant.name()),
-            || super::winograd::forward(variant, x, n, w, scale, b, &g, then),
+            || {
+                let kept = super::weight_cache::transformed(&weight, variant, || {
+                    super::winograd::transformed_weights(variant, w, g.c)
+                });
+                let kept = kept.as_deref().map(Vec::as_slice);
+                super::winograd::forward(variant, x, n, w, kept, scale, b, &g, then)
+            },
         ),
         None => profile::timed(
             || key("taps"),

@@ -10,6 +10,8 @@
 //!   columns per tile of output rows;
 //! - [`winograd`]: F(4x4, 3x3) for the 3x3 stride-1 convolutions, forward and input
 //!   gradient (4x fewer multiplications than the taps), chosen by [`winograd::choose`];
+//! - [`weight_cache`]: Winograd's transformed weights kept between inference calls
+//!   ([`keep_transformed_weights`], off unless an inference entry point turns it on);
 //! - [`columns`]: the generic path of other backends, one matrix product over im2col columns;
 //! - Burn's own `conv2d` for what neither covers (groups, dilation, asymmetric padding) and
 //!   for narrow layers of other backends.
@@ -19,9 +21,11 @@ pub(crate) mod flex;
 mod geometry;
 mod narrow;
 mod taps;
+mod weight_cache;
 mod winograd;
 
 pub use columns::conv2d_columns;
+pub use weight_cache::{DEFAULT_TRANSFORMED_WEIGHT_BYTES, keep_transformed_weights};
 
 use burn::backend::Dispatch;
 use burn::prelude::*;

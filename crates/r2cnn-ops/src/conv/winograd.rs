@@ -23,6 +23,8 @@
 //! coefficients up to 8), so results differ from the direct convolution in the last bits;
 //! the tests bound the difference on every ResNet-50 shape the path is chosen for.
 
+use std::borrow::Cow;
+
 use rayon::prelude::*;
 
 use super::Then;
@@ -299,6 +301,8 @@ enum Kernels<'a> {
     Plain(&'a [f32]),
     /// The weight, and its `C` (the outputs of the turned convolution).
     Turned(&'a [f32], usize),
+    /// The weight and its transform `[O, A², C]` ([`transformed_weights`]), made before.
+    Prepared(&'a [f32], &'a [f32]),
 }
 
 impl Kernels<'_> {
@@ -306,30 +310,57 @@ impl Kernels<'_> {
     #[inline(always)]
     fn tap(&self, out: usize, input: usize, ins: usize, t: usize) -> f32 {
         match *self {
-            Kernels::Plain(w) => w[(out * ins + input) * 9 + t],
+            Kernels::Plain(w) | Kernels::Prepared(w, _) => w[(out * ins + input) * 9 + t],
             Kernels::Turned(w, outs) => w[(input * outs + out) * 9 + 8 - t],
         }
     }
 }
 
 /// `conv2d(x, weight)·scale + bias` then `then`, as [`super::taps::forward`] computes it,
-/// for a 3x3 stride-1 convolution ([`choose`]).
+/// for a 3x3 stride-1 convolution ([`choose`]); with `transformed`, the weight's
+/// [`transformed_weights`] for `variant`, made before (kept by [`super::weight_cache`]).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn forward(
     variant: Variant,
     x: &[f32],
     n: usize,
     weight: &[f32],
+    transformed: Option<&[f32]>,
     scale: &[f32],
     bias: &[f32],
     g: &Geometry,
     then: Then<&[f32]>,
 ) -> Vec<f32> {
     assert_eq!(weight.len(), bias.len() * g.c * 9, "winograd: weight size");
-    let kernels = Kernels::Plain(weight);
+    let kernels = match transformed {
+        Some(u) => {
+            let positions = match variant {
+                Variant::F2 => F2::A * F2::A,
+                Variant::F4 => F4::A * F4::A,
+            };
+            assert_eq!(
+                u.len(),
+                weight.len() / 9 * positions,
+                "winograd: transformed size"
+            );
+            Kernels::Prepared(weight, u)
+        }
+        None => Kernels::Plain(weight),
+    };
     match variant {
         Variant::F2 => forward_with::<F2>(x, n, kernels, scale, bias, g, then),
         Variant::F4 => forward_with::<F4>(x, n, kernels, scale, bias, g, then),
+    }
+}
+
+/// `U: [O, A², C]`, the transform `G g Gᵀ` of every kernel of `weight: [O, C, 3, 3]` that
+/// [`forward`] multiplies with (made there chunk by chunk of output channels otherwise).
+pub(super) fn transformed_weights(variant: Variant, weight: &[f32], c: usize) -> Vec<f32> {
+    let o = weight.len() / (c * 9).max(1);
+    let kernels = Kernels::Plain(weight);
+    match variant {
+        Variant::F2 => transform_weights::<F2>(kernels, 0, o, c),
+        Variant::F4 => transform_weights::<F4>(kernels, 0, o, c),
     }
 }
 
@@ -696,7 +727,12 @@ fn forward_with<T: Tile>(
     for (ci, list) in tasks.into_iter().enumerate() {
         let c0 = ci * chunk;
         let cn = chunk.min(o - c0);
-        let u = transform_weights::<T>(kernels, c0, cn, c);
+        let u: Cow<[f32]> = match kernels {
+            Kernels::Prepared(_, all) => {
+                Cow::Borrowed(&all[c0 * positions * c..][..cn * positions * c])
+            }
+            _ => Cow::Owned(transform_weights::<T>(kernels, c0, cn, c)),
+        };
         if by_position {
             // Per image: the products of every position `[A², cn, padded]`, then the tasks
             // (channel blocks of all rows) read their rows of them.
@@ -1111,11 +1147,18 @@ mod tests {
             for then in [Then::Nothing, Then::Relu, Then::AddRelu(&residual[..])] {
                 let want = super::super::taps::forward(&x, n, &wt, &scale, &bias, &g, then);
                 for variant in [Variant::F2, Variant::F4] {
-                    let got = forward(variant, &x, n, &wt, &scale, &bias, &g, then);
+                    let got = forward(variant, &x, n, &wt, None, &scale, &bias, &g, then);
                     let err = relative(&got, &want);
                     assert!(
                         err <= 1e-5,
                         "{variant:?} {n}x{c}x{h}x{w} pad {pad} -> {o}: {err:e}"
+                    );
+                    // With the transform made before (the weight cache's), bit for bit the same.
+                    let u = transformed_weights(variant, &wt, c);
+                    let prepared = forward(variant, &x, n, &wt, Some(&u), &scale, &bias, &g, then);
+                    assert_eq!(
+                        prepared, got,
+                        "{variant:?} {n}x{c}x{h}x{w}: prepared weights"
                     );
                 }
             }
@@ -1147,9 +1190,27 @@ mod tests {
             let (dx_want, dw_want) = super::super::taps::backward(&x, 1, &wt, &dy, &g, true, true);
             let (dx_want, dw_want) = (dx_want.unwrap(), dw_want.unwrap());
             for variant in [Variant::F2, Variant::F4] {
-                let got = forward(variant, &x, 1, &wt, &ones, &zeros, &g, Then::Nothing);
+                let got = forward(variant, &x, 1, &wt, None, &ones, &zeros, &g, Then::Nothing);
                 let err = relative(&got, &want);
                 assert!(err <= 1e-4, "{variant:?} {c}->{o} @{h}x{w}: {err:e}");
+                // The transform made before (the weight cache's; the RPN's in several chunks
+                // of output channels): the same values bit for bit.
+                let u = transformed_weights(variant, &wt, c);
+                let prepared = forward(
+                    variant,
+                    &x,
+                    1,
+                    &wt,
+                    Some(&u),
+                    &ones,
+                    &zeros,
+                    &g,
+                    Then::Nothing,
+                );
+                assert_eq!(
+                    prepared, got,
+                    "{variant:?} {c}->{o} @{h}x{w}: prepared weights"
+                );
                 let dx = input_gradient(variant, &dy, 1, &wt, &g);
                 let err = relative(&dx, &dx_want);
                 assert!(err <= 1e-4, "{variant:?} {c}->{o} @{h}x{w} dx: {err:e}");
@@ -1182,8 +1243,19 @@ mod tests {
                     .num_threads(threads)
                     .build()
                     .unwrap();
-                let got = pool
-                    .install(|| forward(Variant::F4, &x, 2, &wt, &ones, &zeros, &g, Then::Nothing));
+                let got = pool.install(|| {
+                    forward(
+                        Variant::F4,
+                        &x,
+                        2,
+                        &wt,
+                        None,
+                        &ones,
+                        &zeros,
+                        &g,
+                        Then::Nothing,
+                    )
+                });
                 let err = relative(&got, &want);
                 assert!(err <= 1e-4, "{threads} threads, {c}->{o}: {err:e}");
                 let dw = pool.install(|| weight_gradient(Variant::F2, &x, 2, &dy, o, &g));
