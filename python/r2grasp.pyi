@@ -179,6 +179,12 @@ class Detector:
     def config(self) -> dict[str, Any]: ...
     inclined_nms: bool
 
+def tune_for_inference() -> bool:
+    """The process settings ``eval`` makes for a program that detects and trains nothing:
+    freed buffers kept for the next image (glibc) and the Winograd convolutions' transformed
+    weights kept (up to 256 MiB). Call it once, before the first detection; the grasps are the
+    same. False where the allocator is not glibc's."""
+
 def read_image(path: _Path) -> npt.NDArray[np.uint8]:
     """A PNG or JPEG file as uint8 (H, W, 3), decoded as the command-line tools decode it."""
 

@@ -762,6 +762,17 @@ fn score_predictions<'py>(
     json_to_py(py, &report)
 }
 
+/// `tune_for_inference()`: the process settings `eval` makes for a program that detects and
+/// trains nothing (`detector::tune_for_inference`): glibc keeps freed buffers for the next
+/// image, and the Winograd convolutions keep their transformed weights (up to 256 MiB; about
+/// 200 MB for ResNet-50) — 0.1 s less per 512 px image on 2 cores, the same grasps. Call it
+/// once, before the first detection. Returns whether the allocator setting took (false where
+/// the allocator is not glibc's).
+#[pyfunction]
+fn tune_for_inference() -> bool {
+    detector::tune_for_inference()
+}
+
 /// `read_image(path)`: a PNG or JPEG file as a uint8 array of shape (H, W, 3), decoded as
 /// the command-line tools decode it.
 #[pyfunction]
@@ -900,6 +911,7 @@ fn r2grasp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pose, m)?)?;
     m.add_function(wrap_pyfunction!(score_predictions, m)?)?;
     m.add_function(wrap_pyfunction!(read_image, m)?)?;
+    m.add_function(wrap_pyfunction!(tune_for_inference, m)?)?;
     m.add_function(wrap_pyfunction!(read_depth, m)?)?;
     m.add_function(wrap_pyfunction!(prepare_depth, m)?)?;
     // `r2grasp.score(...)` as the issue and README name it.

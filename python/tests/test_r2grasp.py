@@ -10,9 +10,11 @@ test build), else `cargo run --release -p NAME --`.
 
 import json
 import os
+import platform
 import shlex
 import struct
 import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -100,6 +102,18 @@ def test_any_strides_and_threads_give_the_same_answer(det):
     for t in threads:
         t.join()
     assert results == [want] * 4
+
+
+def test_tune_for_inference_keeps_the_grasps(det):
+    # The settings change speed only: the same grasps before, on the call that fills the
+    # weight cache and on one that reads it (bit for bit: the same transform, kept).
+    rgb = r2grasp.read_image(IMAGE)
+    want = det.detect(rgb, top=5)
+    took = r2grasp.tune_for_inference()
+    if sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc":
+        assert took is True
+    assert det.detect(rgb, top=5) == want
+    assert det.detect(rgb, top=5) == want
 
 
 def test_properties(det, run_dir):
