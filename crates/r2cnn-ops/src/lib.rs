@@ -70,6 +70,16 @@ fn f32s(t: &FloatTensor<Flex>) -> &[f32] {
         .expect("r2cnn ops: f32 tensors (checked by ops::supported)")
 }
 
+/// The values of a contiguous f32 tensor ([`contiguous`]) to write in place: flex copies a
+/// buffer that other tensors share first, so no other tensor sees the writes.
+fn f32s_mut(t: &mut FloatTensor<Flex>) -> &mut [f32] {
+    let (start, end) = t
+        .layout()
+        .contiguous_offsets()
+        .expect("r2cnn ops: a contiguous tensor (ops::contiguous)");
+    &mut t.storage_mut::<f32>()[start..end]
+}
+
 fn contiguous(t: FloatTensor<Flex>) -> FloatTensor<Flex> {
     if t.as_slice::<f32>().is_some() {
         t

@@ -20,7 +20,7 @@ use burn::prelude::*;
 
 use super::extension::R2cnnOps;
 use super::gemm::{Threads, View, matmul};
-use super::{contiguous, f32s, supported};
+use super::{contiguous, f32s, f32s_mut, supported};
 
 /// `linear.forward(Tensor::cat(parts, 1))`; outside autodiff devices computed part by part.
 ///
@@ -121,11 +121,7 @@ pub(super) fn matmul_add_rows_flex(
     let x = contiguous(x.clone());
     let weight = contiguous(weight.clone());
     let mut acc = contiguous(acc);
-    let (start, end) = acc
-        .layout()
-        .contiguous_offsets()
-        .expect("contiguous after ops::contiguous");
-    let out = &mut acc.storage_mut::<f32>()[start..end];
+    let out = f32s_mut(&mut acc);
     matmul(
         (out, View::rows(0, r, n, n)),
         (f32s(&x), View::rows(0, r, k, k)),

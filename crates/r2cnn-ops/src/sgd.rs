@@ -23,7 +23,7 @@ use burn::backend::Dispatch;
 use burn::tensor::Tensor;
 
 use super::extension::R2cnnOps;
-use super::{contiguous, f32s, supported};
+use super::{contiguous, f32s, f32s_mut, supported};
 
 type FlexTensor = FloatTensor<Flex>;
 
@@ -49,11 +49,7 @@ pub(super) fn scale_add_flex(
     let x = contiguous(x.clone());
     let z = z.map(|(t, c)| (contiguous(t.clone()), c));
     let mut y = contiguous(y);
-    let (start, end) = y
-        .layout()
-        .contiguous_offsets()
-        .expect("contiguous after ops::contiguous");
-    let ys = &mut y.storage_mut::<f32>()[start..end];
+    let ys = f32s_mut(&mut y);
     let xs = f32s(&x);
     match &z {
         None => ys
