@@ -296,14 +296,14 @@ pub fn main() {
     // The last repetition's kernel times (`--profile`) and its wall time.
     let mut profile = None;
     if args.task == "infer" {
-        // As the inference entry points do (`eval`, `detector::tune_for_inference`).
-        let kept = r2cnn_ops::memory::keep_freed_memory();
+        // As the inference entry points do (`eval`); the weight cache off again for an A/B.
+        let kept = detector::tune_for_inference();
         extra.insert("keep_freed_memory".into(), kept.into());
-        let transformed = match std::env::var("R2GRASP_KEEP_TRANSFORMED").as_deref() {
-            Ok("0") => 0,
-            _ => r2cnn_ops::conv::DEFAULT_TRANSFORMED_WEIGHT_BYTES,
-        };
-        r2cnn_ops::conv::keep_transformed_weights(transformed);
+        let mut transformed = r2cnn_ops::conv::DEFAULT_TRANSFORMED_WEIGHT_BYTES;
+        if std::env::var("R2GRASP_KEEP_TRANSFORMED").as_deref() == Ok("0") {
+            transformed = 0;
+            r2cnn_ops::conv::keep_transformed_weights(0);
+        }
         extra.insert("keep_transformed_bytes".into(), transformed.into());
         let model = init_model(&plain, args.seed);
         let x = images_to_tensor(&images, &plain);

@@ -145,8 +145,7 @@ impl RoiHeads {
         };
         let c = features.dims()[1];
         // Per pooled shape, the `[R, C·h·w]` features of every image's boxes, image-major.
-        let mut per_shape: Vec<Vec<Tensor<2>>> =
-            vec![Vec::with_capacity(n); self.pooled_sizes.len()];
+        let mut per_shape: Vec<Vec<Tensor<2>>> = vec![Vec::new(); self.pooled_sizes.len()];
         for (i, b) in boxes.iter().enumerate() {
             if b.is_empty() {
                 continue;

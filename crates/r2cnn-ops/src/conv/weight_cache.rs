@@ -129,17 +129,19 @@ static CACHE: Mutex<Cache> = Mutex::new(Cache {
     entries: Vec::new(),
 });
 
-/// The transformed weights of `weight` (contiguous f32) for `variant`, from the cache or
-/// made by `transform` (then cached when they fit); `None` while the cache is off.
+/// The transformed weights of `weight` (contiguous f32, `[O, C, 3, 3]`) for `variant`, from
+/// the cache or made by `transform` and cached; `None` while the cache is off or when they
+/// could never fit it (the forward pass then transforms chunk by chunk, as without a cache).
 pub(super) fn transformed(
     weight: &FlexTensor,
     variant: Variant,
     transform: impl FnOnce() -> Vec<f32>,
 ) -> Option<Arc<Vec<f32>>> {
     let key = key_of(weight, variant);
+    let bytes = key.1 / 9 * variant.positions() * std::mem::size_of::<f32>();
     {
         let mut cache = lock();
-        if cache.budget == 0 {
+        if cache.budget == 0 || bytes > cache.budget {
             return None;
         }
         if let Some(kept) = cache.get(key) {
@@ -267,6 +269,12 @@ mod tests {
         let updated = crate::sgd::scale_add_flex(weight.clone(), 1.0, &delta, 0.5, None);
         assert_ne!(key_of(&updated, Variant::F4), key_of(&weight, Variant::F4));
         let with_update = run(&updated);
+        // A budget the transform cannot fit: it is not made whole (the forward pass goes
+        // chunk by chunk, as with the cache off).
+        keep_transformed_weights(o * c * Variant::F4.positions() * 4 - 1);
+        let other = tensor(ramp(o * c * 9, 13), vec![o, c, 3, 3]);
+        let never = || -> Vec<f32> { panic!("a transform that cannot be kept is not made whole") };
+        assert!(transformed(&other, Variant::F4, never).is_none());
         keep_transformed_weights(0);
         assert!(!holds(&weight, Variant::F4) && !holds(&updated, Variant::F4));
         let fresh = Flex::float_add(weight.clone(), Flex::float_mul_scalar(delta, 0.5.into()));

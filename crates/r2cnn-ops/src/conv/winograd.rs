@@ -225,6 +225,15 @@ impl Tile for F4 {
 }
 
 impl Variant {
+    /// Transformed positions per kernel, `A²`: a weight's transform holds this many values
+    /// per kernel (16, 36).
+    pub(crate) fn positions(self) -> usize {
+        match self {
+            Variant::F2 => F2::A * F2::A,
+            Variant::F4 => F4::A * F4::A,
+        }
+    }
+
     /// `winograd-f2`, `winograd-f4` (the profile's kernel names).
     pub(crate) fn name(self) -> &'static str {
         match self {
@@ -334,13 +343,9 @@ pub(super) fn forward(
     assert_eq!(weight.len(), bias.len() * g.c * 9, "winograd: weight size");
     let kernels = match transformed {
         Some(u) => {
-            let positions = match variant {
-                Variant::F2 => F2::A * F2::A,
-                Variant::F4 => F4::A * F4::A,
-            };
             assert_eq!(
                 u.len(),
-                weight.len() / 9 * positions,
+                weight.len() / 9 * variant.positions(),
                 "winograd: transformed size"
             );
             Kernels::Prepared(weight, u)
